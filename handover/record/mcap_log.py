@@ -17,6 +17,7 @@ import dataclasses
 import enum
 import json
 import math
+import struct
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,10 +27,12 @@ from typing import IO, Any, Self
 import numpy as np
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from handover.errors import HandoverError, UserError
 from handover.record import schemas
+from handover.record.background import WriterProcess
 from handover.record.cycle import CycleRecord
 from perception.gestures import LABELS, Gesture, GestureEvent
 from robot.backend import GripperState, RobotState
@@ -195,13 +198,100 @@ def _hot_messages(record: CycleRecord, sec: int, nsec: int) -> tuple[bytes, byte
     )
 
 
-class EpisodeRecorder:
-    """Writes one episode to ``path`` (``.mcap``); see the module docstring."""
+#: An MCAP message record's fixed part: opcode, record length, channel id, sequence,
+#: log time, publish time (the spec's little-endian layout; the data follows).
+_MESSAGE_RECORD = struct.Struct("<BQHIQQ")
+_MESSAGE_OPCODE = 0x05
+_MESSAGE_FIXED_B = 22  # channel id + sequence + two times
 
-    def __init__(self, path: str | Path) -> None:
+
+class _ChunkAppender:
+    """Appends messages straight into the mcap writer's open chunk.
+
+    ``Writer.add_message`` costs about 9 us a message (a record object, a field-by-field
+    record builder, two seeks); the four 500 Hz topics made it the recorder's largest cost.
+    This writes the same bytes with one ``struct`` pack and keeps the same chunk index and
+    statistics, so the file is byte-identical (a test compares the two). It reaches into the
+    writer's private state (mcap 1.x); when that is not there, ``available`` is False and the
+    recorder uses ``add_message``.
+    """
+
+    def __init__(self, writer: Writer) -> None:
+        self._writer = writer
+        self._chunk = getattr(writer, "_Writer__chunk_builder", None)
+        self._stats = getattr(writer, "_Writer__statistics", None)
+        self._finalize = getattr(writer, "_Writer__maybe_finalize_chunk", None)
+        builder = getattr(self._chunk, "record_writer", None)
+        self.available = (
+            self._chunk is not None
+            and self._stats is not None
+            and callable(self._finalize)
+            and hasattr(builder, "_buffer")
+            and hasattr(self._chunk, "message_indices")
+            and hasattr(self._stats, "channel_message_counts")
+        )
+
+    def add(self, channel_id: int, time_ns: int, sequence: int, data: bytes) -> None:
+        """One message, log and publish time ``time_ns``; call :meth:`flush` after each."""
+        chunk, stats = self._chunk, self._stats
+        assert chunk is not None and stats is not None
+        buffer = chunk.record_writer._buffer
+        offset = buffer.tell()
+        buffer.write(
+            _MESSAGE_RECORD.pack(
+                _MESSAGE_OPCODE,
+                _MESSAGE_FIXED_B + len(data),
+                channel_id,
+                sequence,
+                time_ns,
+                time_ns,
+            )
+        )
+        buffer.write(data)
+        index = chunk.message_indices.get(channel_id)
+        if not index:
+            index = chunk.message_indices[channel_id] = MessageIndex(channel_id, [])
+        index.records.append((time_ns, offset))
+        if chunk.num_messages == 0:
+            chunk.message_start_time = time_ns
+        else:
+            chunk.message_start_time = min(chunk.message_start_time, time_ns)
+        chunk.message_end_time = max(chunk.message_end_time, time_ns)
+        chunk.num_messages += 1
+        if stats.message_count == 0:
+            stats.message_start_time = time_ns
+        else:
+            stats.message_start_time = min(time_ns, stats.message_start_time)
+        stats.message_end_time = max(time_ns, stats.message_end_time)
+        stats.channel_message_counts[channel_id] += 1
+        stats.message_count += 1
+
+    def flush(self) -> None:
+        """Close the chunk when it has grown past the writer's chunk size (as mcap does)."""
+        assert self._finalize is not None
+        self._finalize()
+
+
+class EpisodeRecorder:
+    """Writes one episode to ``path`` (``.mcap``); see the module docstring.
+
+    ``background`` (default): the encoding and writing run in a child process
+    (:mod:`handover.record.background`), so a cycle costs the loop a few microseconds instead
+    of ~90; the file is the same byte for byte. ``fast_append``: append the 500 Hz messages
+    straight into mcap's chunk (:class:`_ChunkAppender`); off only to compare with mcap's own.
+    """
+
+    def __init__(self, path: str | Path, fast_append: bool = True, background: bool = True) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._stream: IO[bytes] | None = self.path.open("wb")
+        self.cycles = 0
+        self._process: WriterProcess | None = None
+        if background:
+            self.path.open("wb").close()  # a path that cannot be written fails here, at once
+            self._process = WriterProcess(self.path, fast_append)
+            self._stream: IO[bytes] | None = None
+            return
+        self._stream = self.path.open("wb")
         self._writer = Writer(self._stream, chunk_size=_CHUNK_SIZE_B, compression=_COMPRESSION)
         self._writer.start(profile="", library="haptic-handover")
         self._channels: dict[str, int] = {}
@@ -215,14 +305,16 @@ class EpisodeRecorder:
             )
             self._sequence[topic.name] = 0
         self._writer.add_metadata("episode", {"json": json.dumps(FORMAT)})
+        appender = _ChunkAppender(self._writer)
+        self._appender = appender if fast_append and appender.available else None
+        self._hot_channels = tuple(self._channels[topic] for topic in _HOT_TOPICS)
         self._last_gripper: tuple[str, float, bool] | None = None
         self._last_state: str | None = None
         self._last_truth: dict[str, Any] | None = None
-        self.cycles = 0
 
     @property
     def closed(self) -> bool:
-        return self._stream is None
+        return self._stream is None and self._process is None
 
     def _add(self, topic: str, log_time_ns: int, message: dict[str, Any]) -> None:
         seq = self._sequence[topic]
@@ -233,15 +325,25 @@ class EpisodeRecorder:
 
     def write(self, record: CycleRecord) -> None:
         """Write one cycle: the 500 Hz topics always, the others when they carry news."""
+        if self._process is not None:
+            _time_ns(record.t_s)  # a bad time fails here, in the loop, not in the child
+            self._process.write(record)
+            self.cycles += 1
+            return
         if self._stream is None:
             raise RecordingError(f"{self.path}: the recorder is closed")
         ns = _time_ns(record.t_s)
         sec, nsec = divmod(ns, 1_000_000_000)
         stamp = {"sec": sec, "nsec": nsec}
-        for topic, data in zip(_HOT_TOPICS, _hot_messages(record, sec, nsec), strict=True):
-            seq = self._sequence[topic]
-            self._sequence[topic] = seq + 1
-            self._writer.add_message(self._channels[topic], ns, data, ns, seq)
+        seq = self.cycles  # every hot topic has one message per cycle
+        messages = _hot_messages(record, sec, nsec)
+        if self._appender is not None:
+            for channel, data in zip(self._hot_channels, messages, strict=True):
+                self._appender.add(channel, ns, seq, data)
+                self._appender.flush()
+        else:
+            for channel, data in zip(self._hot_channels, messages, strict=True):
+                self._writer.add_message(channel, ns, data, ns, seq)
         gripper = (record.gripper, float(record.gripper_opening), bool(record.gripper_cmd_closed))
         if gripper != self._last_gripper:
             self._last_gripper = gripper
@@ -300,6 +402,14 @@ class EpisodeRecorder:
         A value is any JSON-able object; a string holding a JSON object or array is taken as
         that object. A key written twice is kept twice; :func:`read_episode` returns the last.
         """
+        if self._process is not None:  # as JSON values: anything JSON-able, pickled or not
+            self._process.write_metadata(
+                {
+                    str(name): value if isinstance(value, str) else json.loads(_encode(value))
+                    for name, value in metadata.items()
+                }
+            )
+            return
         if self._stream is None:
             raise RecordingError(f"{self.path}: the recorder is closed")
         for name, value in metadata.items():
@@ -312,6 +422,10 @@ class EpisodeRecorder:
 
     def close(self) -> None:
         """Finish the file (summary, index, footer) and close it; safe to call twice."""
+        if self._process is not None:
+            process, self._process = self._process, None
+            process.close()
+            return
         if self._stream is None:
             return
         stream, self._stream = self._stream, None

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +14,7 @@ from mcap.writer import Writer
 
 from handover.errors import UserError
 from handover.record import schemas
+from handover.record.background import BATCH_CYCLES, WriterProcessError
 from handover.record.cycle import CycleRecord
 from handover.record.mcap_log import (
     EpisodeFileError,
@@ -67,8 +70,10 @@ def _episode(n: int = 300, seed: int = 3) -> list[CycleRecord]:
     return records
 
 
-def _write(path: Path, records: list[CycleRecord]) -> None:
-    with EpisodeRecorder(path) as rec:
+def _write(
+    path: Path, records: list[CycleRecord], fast_append: bool = True, background: bool = True
+) -> None:
+    with EpisodeRecorder(path, fast_append=fast_append, background=background) as rec:
         rec.write_metadata({"scenario": {"name": "synthetic", "seed": 3}})
         for r in records:
             rec.write(r)
@@ -301,3 +306,58 @@ def test_dataclass_metadata_is_stored_as_its_fields(tmp_path: Path) -> None:
         rec.write_metadata({"scenario": {"name": "heavy", "payload": Payload(2.0, (0, 0, 0.06))}})
     scenario = read_episode(path).metadata["scenario"]
     assert scenario == {"name": "heavy", "payload": {"mass_kg": 2.0, "com_m": [0, 0, 0.06]}}
+
+
+def test_the_fast_chunk_append_writes_the_same_bytes_as_mcaps_own_add_message(
+    tmp_path: Path,
+) -> None:
+    records = _episode()  # several 64 KiB chunks
+    _write(tmp_path / "fast.mcap", records, fast_append=True)
+    _write(tmp_path / "mcap.mcap", records, fast_append=False)
+    fast = (tmp_path / "fast.mcap").read_bytes()
+    assert fast == (tmp_path / "mcap.mcap").read_bytes()
+    with (tmp_path / "fast.mcap").open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and len(summary.chunk_indexes) > 2
+
+
+def test_the_writer_process_writes_the_same_bytes_as_writing_in_process(tmp_path: Path) -> None:
+    records = _episode()
+    records[77].wrench_raw_sensor[2] = np.nan  # a faulty reading takes the slow encoder
+    _write(tmp_path / "child.mcap", records, background=True)
+    _write(tmp_path / "here.mcap", records, background=False)
+    assert (tmp_path / "child.mcap").read_bytes() == (tmp_path / "here.mcap").read_bytes()
+    log = read_episode(tmp_path / "child.mcap")
+    assert np.isnan(log.wrench_raw_sensor[77, 2])
+    assert log.wrench_raw_sensor.shape == (len(records), 6)
+
+
+def test_a_dead_writer_process_is_an_error_at_close_not_a_silent_loss(tmp_path: Path) -> None:
+    rec = EpisodeRecorder(tmp_path / "a.mcap")
+    rec.write(_episode(n=1)[0])
+    assert rec._process is not None
+    rec._process._process.kill()
+    rec._process._process.join()
+    with pytest.raises(WriterProcessError, match="recorder process failed"):
+        for record in _episode() * (2 * BATCH_CYCLES // 300 + 1):  # batches sent to nobody
+            rec.write(record)
+        rec.close()
+
+
+def test_the_log_is_finished_when_the_loop_process_dies_without_closing(tmp_path: Path) -> None:
+    path = tmp_path / "crash.mcap"
+    records = _episode(n=120)
+    pid = os.fork()
+    if pid == 0:  # the "loop": writes, then dies without close()
+        rec = EpisodeRecorder(path)
+        for record in records:
+            rec.write(record)
+        rec._process._flush()  # type: ignore[union-attr]
+        os._exit(1)
+    os.waitpid(pid, 0)
+    for _ in range(200):  # the writer finishes the file on the pipe's end of file
+        if path.stat().st_size and path.read_bytes().endswith(b"\x89MCAP0\r\n"):
+            break
+        time.sleep(0.05)
+    log = read_episode(path)
+    assert len(log.t_s) == len(records)

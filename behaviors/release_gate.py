@@ -15,7 +15,7 @@ held on the loop's clock; :func:`release_gate` decides.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -58,7 +58,10 @@ class GateVerdict:
 
     def as_dict(self) -> dict[str, float | bool]:
         """Return the verdict as a plain dict (for the recorder's ``gate`` field)."""
-        return asdict(self)
+        return {name: getattr(self, name) for name in _VERDICT_FIELDS}
+
+
+_VERDICT_FIELDS = tuple(f.name for f in fields(GateVerdict))
 
 
 def gate_condition(

@@ -37,6 +37,8 @@ GRAVITY_M_S2 = 9.81
 #: Time constant of the held-mass estimate [s]: 20 ms keeps its noise near 10 g (0.15 N per
 #: sample) while adding little to the release latency (the gate reads it every cycle).
 HELD_MASS_TAU_S = 0.02
+_IDENTITY3 = np.eye(3)
+_IDENTITY3.setflags(write=False)
 #: Controller states in which a person is expected to touch the object: no drift tracking.
 _HANDLING_STATES = frozenset(
     {"engaged", "grab_lapsed", "slipping", "releasing", "verify", "regrasp"}
@@ -128,6 +130,12 @@ class HandoverLoop:
         )
         self._data = model.model.createData()
         self._flange = model.flange_frame_id
+        frames = model.model.frames
+        sensor, flange = frames[model.sensor_frame_id], frames[model.flange_frame_id]
+        #: The sensor sits at the flange (UR5e: built in): the compensator's pose is the flange's.
+        self._sensor_is_flange = sensor.parentJoint == flange.parentJoint and bool(
+            sensor.placement.isApprox(flange.placement, 1e-12)
+        )
         self._com_prior = np.array([0.0, 0.0, tcp_offset_m])
         self._gravity_base = np.array([0.0, 0.0, -1.0])
         self._q_cmd = np.array(state.q_rad)
@@ -152,19 +160,26 @@ class HandoverLoop:
         events: tuple[GestureEvent, ...] = ()
         contact_sensor = np.zeros(6)
         force_base = np.zeros(3)
-        rotation = np.eye(3)
+        rotation = _IDENTITY3
         probabilities: dict[str, float] | None = None
         try:
-            pin.framesForwardKinematics(self.model.model, self._data, state.q_rad)
-            placement = self._data.oMf[self._flange]
-            rotation = np.asarray(placement.rotation)
-            flange_position = np.asarray(placement.translation).copy()
             ddq = self.accel.update(state.dq_rad_s)
-            if np.all(np.isfinite(raw)):
+            if math.isfinite(sum(raw.tolist())):  # False for any NaN or inf
                 free = not self.detector.in_contact and self._state not in _HANDLING_STATES
                 contact = self.compensator.update(
                     state.q_rad, state.dq_rad_s, ddq, raw, contact_free=free
                 )
+            else:
+                contact = None
+            if contact is not None and self._sensor_is_flange:  # its forward kinematics did
+                rotation = self.compensator.sensor_rotation_base
+                flange_position = self.compensator.sensor_position_base_m
+            else:
+                pin.framesForwardKinematics(self.model.model, self._data, state.q_rad)
+                placement = self._data.oMf[self._flange]
+                rotation = np.array(placement.rotation)
+                flange_position = np.array(placement.translation)
+            if contact is not None:
                 contact_sensor = contact.wrench_sensor
                 force_base = contact.wrench_base[:3]
                 self.held.update(force_base)

@@ -83,10 +83,14 @@ class PlaybackBackend(BackendContext):
 class RecordedContact:
     """Stands in for the compensator: hands back the recorded contact wrench of each cycle."""
 
-    def __init__(self, log: EpisodeLog, backend: PlaybackBackend, rotations: np.ndarray) -> None:
+    def __init__(
+        self, log: EpisodeLog, backend: PlaybackBackend, poses: list[tuple[np.ndarray, np.ndarray]]
+    ) -> None:
         self._wrench = log.wrench_contact_sensor
         self._backend = backend
-        self._rotations = rotations
+        self._poses = poses
+        #: The sensor's pose (base frame) of the cycle last handed out, as the compensator's.
+        self.sensor_rotation_base, self.sensor_position_base_m = poses[0]
 
     def update(
         self,
@@ -98,7 +102,8 @@ class RecordedContact:
     ) -> ContactWrench:
         i = min(self._backend.index, len(self._wrench) - 1)
         w = np.nan_to_num(self._wrench[i])
-        r = self._rotations[i]
+        r, self.sensor_position_base_m = self._poses[i]
+        self.sensor_rotation_base = r
         base = np.concatenate((r @ w[:3], r @ w[3:]))
         return ContactWrench(w, base, float(np.linalg.norm(w[:3])))
 
@@ -184,8 +189,11 @@ def replay_episode(
         home_position_m=meta.home_position_m,
     )
     if source == "contact":
-        rotations = np.stack([model.flange_pose(q).rotation for q in log.q_rad])
-        loop.compensator = RecordedContact(log, backend, rotations)  # type: ignore[assignment]
+        sensor = model.sensor_frame_id
+        poses = [model.frame_pose(q, sensor) for q in log.q_rad]
+        loop.compensator = RecordedContact(  # type: ignore[assignment]
+            log, backend, [(np.array(p.rotation), np.array(p.translation)) for p in poses]
+        )
     tracker = EpisodeTracker()
     world = _RecordedTruth(log)
     duration_s = (backend.cycles - ZERO_CYCLES) * backend.period_s

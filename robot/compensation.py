@@ -108,6 +108,9 @@ class WristCompensator:
         self._load = load
         self._theta = load.to_vector()
         self._zero_motion = pin.Motion.Zero()
+        #: The sensor's pose (base frame) at the last call's joint angles.
+        self.sensor_position_base_m = np.zeros(3)
+        self.sensor_rotation_base = np.eye(3)
         window = max(1, round(self.settings.rezero_window_s / self.settings.dt_s))
         self._recent: deque[np.ndarray] = deque(maxlen=window)
         tau = self.settings.drift_time_constant_s
@@ -139,7 +142,9 @@ class WristCompensator:
             pin.forwardKinematics(model, data, q_rad, dq_rad_s, ddq_rad_s2)
         else:
             pin.forwardKinematics(model, data, q_rad)
-        rotation = np.array(pin.updateFramePlacement(model, data, fid).rotation)
+        placement = pin.updateFramePlacement(model, data, fid)  # a copy, not a view
+        self.sensor_position_base_m = placement.translation
+        self.sensor_rotation_base = rotation = placement.rotation
         # Gravity (0, 0, -g) in the sensor frame is -g times the rotation's third row.
         minus_gravity_sensor = GRAVITY_M_S2 * rotation[2]
         if self.settings.inertial_term:
@@ -150,7 +155,7 @@ class WristCompensator:
         else:
             at_rest = pin.Motion(minus_gravity_sensor, _ZERO3)
             regressor = pin.bodyRegressor(self._zero_motion, at_rest)
-        return regressor @ self._theta, rotation
+        return regressor.dot(self._theta), rotation
 
     def update(
         self,
@@ -164,21 +169,25 @@ class WristCompensator:
 
         ``contact_free``: the caller knows nothing touches the tool now; the residual then
         feeds the drift tracker (never set it while a person may be touching). A non-finite
-        reading gives a non-finite contact wrench and leaves the bias untouched.
+        reading gives a non-finite contact wrench and leaves the bias untouched. After the
+        call, ``sensor_position_base_m`` (3,) [m] and ``sensor_rotation_base`` (3, 3) are the
+        sensor's pose in the base frame at ``q_rad``.
         """
         load_wrench, rotation = self.load_wrench_sensor(q_rad, dq_rad_s, ddq_rad_s2)
-        unloaded = np.asarray(wrench_sensor, dtype=float) - load_wrench  # bias + noise - contact
+        unloaded = np.subtract(wrench_sensor, load_wrench)  # bias + noise - contact
         residual = unloaded - self._bias
-        finite = bool(np.all(np.isfinite(unloaded)))
+        # A sum of six floats is finite only if each is (short of 1e308, itself a fault).
+        finite = math.isfinite(sum(unloaded.tolist()))
         if finite:  # a NaN reading passes through as NaN but never reaches the bias
             self._recent.append(unloaded)
-        if finite and contact_free and self._drift_gain > 0.0:
-            step = self._drift_gain * residual
-            self._bias += step
-            residual = residual - step
+            if contact_free and self._drift_gain > 0.0:
+                step = self._drift_gain * residual
+                self._bias += step
+                residual -= step
         contact = -residual
-        wrench_base = (contact.reshape(2, 3) @ rotation.T).reshape(6)
-        return ContactWrench(contact, wrench_base, math.hypot(contact[0], contact[1], contact[2]))
+        wrench_base = np.concatenate((rotation.dot(contact[:3]), rotation.dot(contact[3:])))
+        f = contact[:3].tolist()
+        return ContactWrench(contact, wrench_base, math.hypot(f[0], f[1], f[2]))
 
     def rezero(self) -> np.ndarray:
         """Fold the mean residual of the recent window into the bias; return the change (6,).
@@ -199,7 +208,10 @@ class JointAccelerationEstimator:
     """Causal joint-acceleration estimate [rad/s^2] from measured joint velocities.
 
     Backward difference of the velocity, then a second-order Butterworth low-pass filter
-    (``cutoff_hz``, designed with scipy) run sample by sample in direct form II transposed.
+    (``cutoff_hz``, designed with scipy) run sample by sample in direct form II transposed,
+    written as one 3x3 matrix acting on the stacked (input, state 1, state 2) of all joints:
+    the same filter as ``scipy.signal.lfilter`` (a test compares them), at one matrix product
+    per cycle instead of a dozen small array operations.
     """
 
     def __init__(self, dt_s: float = 0.002, cutoff_hz: float = 50.0, n_joints: int = 6) -> None:
@@ -209,22 +221,28 @@ class JointAccelerationEstimator:
         if not (math.isfinite(cutoff_hz) and 0.0 < cutoff_hz < nyquist):
             raise ParameterError("cutoff_hz", cutoff_hz, f"expected 0 < cutoff < {nyquist} Hz")
         b, a = signal.butter(2, cutoff_hz, fs=1.0 / dt_s)
-        self._b = b / a[0]
-        self._a = a / a[0]
+        b, a = b / a[0], a / a[0]
         self.dt_s = float(dt_s)
         self._rate_hz = 1.0 / self.dt_s
-        self._state = np.zeros((2, n_joints))
+        # Rows: out = b0 u + z0; z0' = b1 u - a1 out + z1; z1' = b2 u - a2 out (u: raw input).
+        self._step = np.array(
+            [
+                [b[0], 1.0, 0.0],
+                [b[1] - a[1] * b[0], -a[1], 1.0],
+                [b[2] - a[2] * b[0], -a[2], 0.0],
+            ]
+        )
+        self._stack = np.zeros((3, n_joints))  # (raw input, z0, z1) per joint
         self._last_dq: np.ndarray | None = None
 
     def update(self, dq_rad_s: np.ndarray) -> np.ndarray:
         """Push this cycle's measured velocity [rad/s]; return the filtered acceleration."""
         dq = np.array(dq_rad_s, dtype=float)
-        if self._last_dq is None:
-            self._last_dq = dq
-        raw = (dq - self._last_dq) * self._rate_hz
+        stack = self._stack
+        if self._last_dq is not None:
+            np.subtract(dq, self._last_dq, out=stack[0])
+            stack[0] *= self._rate_hz
         self._last_dq = dq
-        b, a, z = self._b, self._a, self._state
-        out = b[0] * raw + z[0]
-        z[0] = b[1] * raw - a[1] * out + z[1]
-        z[1] = b[2] * raw - a[2] * out
-        return out
+        new = self._step @ stack
+        stack[1:] = new[1:]
+        return new[0]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy import signal
 
 from robot.backend import GripperState
 from robot.compensation import (
@@ -184,6 +185,17 @@ def test_acceleration_estimator_follows_a_velocity_ramp() -> None:
     for k in range(200):
         out = estimator.update(accel * k * 0.002)
     np.testing.assert_allclose(out, accel, rtol=1e-6)
+
+
+def test_acceleration_estimator_is_scipys_butterworth_on_the_backward_difference() -> None:
+    dt_s = 0.002
+    rng = np.random.default_rng(5)
+    dq = np.cumsum(rng.normal(scale=0.01, size=(400, 6)), axis=0)
+    estimator = JointAccelerationEstimator(dt_s=dt_s, cutoff_hz=50.0)
+    ours = np.array([estimator.update(v) for v in dq])
+    b, a = signal.butter(2, 50.0, fs=1.0 / dt_s)
+    difference = np.vstack([np.zeros((1, 6)), np.diff(dq, axis=0) / dt_s])
+    np.testing.assert_allclose(ours, signal.lfilter(b, a, difference, axis=0), atol=1e-9)
 
 
 def test_bad_settings_and_bias_are_refused(model: UR5eModel) -> None:

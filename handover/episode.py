@@ -18,6 +18,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, TextIO
@@ -26,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from behaviors.config import ControllerConfig
-from behaviors.controller import HandoverController
+from behaviors.controller import ControllerOutputs, HandoverController
 from handover.clock import LoopClock, SimClock
 from handover.config import SIM_CONFIGS, load_dataclass
 from handover.loop import HandoverLoop, gesture_event_dict, rotation_from_rpy
@@ -62,6 +63,10 @@ class EpisodeOptions:
     realtime: bool = False
     progress: bool = True  # state changes and gesture events on stderr, and a status line
     stream: TextIO = field(default=sys.stderr, repr=False, compare=False)
+    #: Called after every control cycle (world and tracker updated) with the cycle's record
+    #: and the controller's outputs; returning True ends the episode there (the tuner's
+    #: shared reference episodes). It only reads: the episode up to the stop is unchanged.
+    observer: CycleObserver | None = field(default=None, repr=False, compare=False)
 
 
 def load_controller_config(path: Path | None) -> ControllerConfig:
@@ -91,6 +96,16 @@ class _FaultSchedule:
                 sim.inject_sensor_fault(fault.kind, fault.duration_s, fault.magnitude)
                 self.injected.append({"t": round(t_s, 4), "kind": fault.kind})
                 self._pending.remove(fault)
+
+
+#: See :attr:`EpisodeOptions.observer`.
+CycleObserver = Callable[[CycleRecord, ControllerOutputs], bool]
+
+
+def episode_rngs(scenario: Scenario) -> tuple[np.random.Generator, np.random.Generator]:
+    """The simulator's and the person's generators, spawned from the scenario's seed."""
+    sim_rng, person_rng = np.random.default_rng(scenario.seed).spawn(2)
+    return sim_rng, person_rng
 
 
 class CycleHook(Protocol):
@@ -151,9 +166,11 @@ def drive(
     world: CycleHook | None = None,
     recorder: Any = None,
     progress: Progress | None = None,
+    observer: CycleObserver | None = None,
 ) -> None:
     """Zero the sensor at rest, then run the loop until the controller is done (plus a short
-    tail for the log) or ``time_limit_s``. The same for the simulated and the real arm."""
+    tail for the log) or ``time_limit_s``, or until ``observer`` asks to stop. The same for
+    the simulated and the real arm."""
     backend = loop.backend
     for _ in range(ZERO_CYCLES):
         record = loop.observe()
@@ -176,6 +193,8 @@ def drive(
             progress.update(record, tracker.final_state, loop)
         if recorder is not None:
             recorder.write(record)
+        if observer is not None and outputs is not None and observer(record, outputs):
+            break
         backend.sync()
         clock.wait()
         overrun = clock.overruns > overruns_before
@@ -193,8 +212,7 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
     options = options or EpisodeOptions()
     config = options.controller or load_controller_config(options.config_path)
     params = load_sim_params(overrides=scenario.sensor)
-    rng = np.random.default_rng(scenario.seed)
-    sim_rng, person_rng = rng.spawn(2)
+    sim_rng, person_rng = episode_rngs(scenario)
 
     model = UR5eModel(tool=ROBOTIQ_2F85)
     rotation = rotation_from_rpy(scenario.handover.orientation_rpy)
@@ -212,7 +230,16 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
     tracker = EpisodeTracker()
     wall_start = time.perf_counter()
     try:
-        drive(loop, clock, scenario.time_limit_s, tracker, world, recorder, progress)
+        drive(
+            loop,
+            clock,
+            scenario.time_limit_s,
+            tracker,
+            world,
+            recorder,
+            progress,
+            options.observer,
+        )
         wall_s = time.perf_counter() - wall_start
         summary = tracker.summary(loop, sim.steps * sim.period_s, wall_s)
         summary = {"scenario": scenario.name, "seed": scenario.seed, **summary}

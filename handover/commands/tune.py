@@ -54,6 +54,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out", type=Path, default=None, metavar="DIR", help="output folder (default runs/tune-S)"
     )
     parser.add_argument(
+        "--exact",
+        action="store_true",
+        help="run every (candidate, taker) pair as its own full episode instead of sharing "
+        "reference episodes between candidates (same results, ~10x slower; a cross-check)",
+    )
+    parser.add_argument(
         "--ray",
         default=None,
         metavar="ADDRESS",
@@ -98,16 +104,18 @@ def run(args: argparse.Namespace) -> int:
     grid = load_dataclass(SearchGrid, args.grid) if args.grid else SearchGrid()
     base = load_controller_config(None)
     candidates = tuple(grid.candidates())
-    job = SweepJob(population, base, candidates, args.episodes, args.seed)
+    job = SweepJob(population, base, candidates, args.episodes, args.seed, exact=args.exact)
     out_dir: Path = args.out or Path("runs") / f"tune-{args.seed}"
     out_dir.mkdir(parents=True, exist_ok=True)
 
     total = len(job.tasks())
     workers = args.workers or default_workers()
-    where = f"Ray at {args.ray}" if args.ray else f"{min(workers, total)} worker processes"
+    units = len(job.units())
+    where = f"Ray at {args.ray}" if args.ray else f"{min(workers, units)} worker processes"
+    how = "each its own episode" if args.exact else "sharing reference episodes per taker"
     sys.stderr.write(
         f"tune: {len(candidates)} candidates x {args.episodes} takers = {total} episodes "
-        f"on {where}\n"
+        f"({how}) on {where}\n"
     )
     progress = ProgressBar(total)
     if args.ray is not None:

@@ -1,8 +1,9 @@
 """The same sweep on a Ray cluster (``handover tune --ray ADDRESS``; optional extra ``ray``).
 
-Each task is the same pure function of (candidate, seed, index) as in the local worker
-processes (:func:`handover.tune.sweep.run_task`), and the results are sorted the same way, so
-the same seed gives identical results on a cluster. Every Ray worker needs this project
+Each task is the same work unit as in the local worker processes (one person for every
+candidate, or one (candidate, person) pair with ``--exact``: :func:`handover.tune.sweep.run_unit`),
+a pure function of its arguments, and the results are sorted the same way, so the same seed
+gives identical results on a cluster. Every Ray worker needs this project
 installed (or shipped with a ``runtime_env``). Ray is imported only here, only when asked.
 """
 
@@ -13,7 +14,7 @@ from types import ModuleType
 from typing import Any
 
 from handover.errors import UserError
-from handover.tune.sweep import EpisodeResult, SweepJob, run_task, sort_results
+from handover.tune.sweep import EpisodeResult, SweepJob, run_unit, sort_results
 
 INSTALL_HINT = "pip install 'haptic-handover[ray]'"
 
@@ -27,11 +28,11 @@ def require_ray() -> ModuleType:
     return ray
 
 
-def _ray_task(job: SweepJob, candidate: int, index: int) -> EpisodeResult:
+def _ray_task(job: SweepJob, candidate: int | None, index: int) -> list[EpisodeResult]:
     import torch
 
     torch.set_num_threads(1)  # as in the local workers: same arithmetic, same results
-    return run_task(job, candidate, index)
+    return run_unit(job, (candidate, index))
 
 
 def run_ray(
@@ -44,13 +45,14 @@ def run_ray(
     try:
         remote = ray.remote(num_cpus=1)(_ray_task)
         job_ref = ray.put(job)
-        pending: list[Any] = [remote.remote(job_ref, c, i) for c, i in job.tasks()]
+        pending: list[Any] = [remote.remote(job_ref, c, i) for c, i in job.units()]
         results: list[EpisodeResult] = []
         while pending:
             # Whatever finished within a second (waiting for one ref at a time is quadratic).
             done, pending = ray.wait(pending, num_returns=len(pending), timeout=1.0)
             if done:
-                results.extend(ray.get(done))
+                for unit_results in ray.get(done):
+                    results.extend(unit_results)
                 if progress is not None:
                     progress(len(results))
     finally:

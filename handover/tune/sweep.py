@@ -2,13 +2,18 @@
 
 A candidate is one setting of (min_load_share, min_pull_n, dwell_s, grace_s) applied to the
 base controller configuration with ``dataclasses.replace``; the default candidates are the
-full grid of :class:`SearchGrid`. Each (candidate, person) pair is one task: the person is
-sampled from the population by (seed, index), the episode runs with
-:func:`handover.episode.run_episode` (no files) and only a compact :class:`EpisodeResult`
-travels back. Tasks run in worker processes (``multiprocessing``, forkserver or spawn
-context, one torch thread each) or on a Ray cluster; either way every episode is a pure
-function of (candidate, seed, index), and results are sorted by (candidate, index), so the
-number of workers never changes a result.
+full grid of :class:`SearchGrid`. The person is sampled from the population by (seed, index);
+each (candidate, person) pair's result is what :func:`handover.episode.run_episode` (no files)
+says of that episode, and only a compact :class:`EpisodeResult` travels back.
+
+By default one work unit is one person: :func:`handover.tune.shared.run_person` serves every
+candidate from shared reference episodes (one per grace value at most) and runs a full
+episode only for a candidate they do not determine; the results are the same as one full
+episode per pair, which ``exact`` (``handover tune --exact``) still runs (:func:`run_task`).
+Units run in worker processes (``multiprocessing``, forkserver or spawn context, one torch
+thread each) or on a Ray cluster; either way every result is a pure function of (candidate,
+seed, index), and results are sorted by (candidate, index), so the number of workers never
+changes a result.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from typing import TextIO
 
 from behaviors.config import ControllerConfig, GateThresholds, GestureTiming
@@ -107,10 +112,18 @@ class SweepJob:
     candidates: tuple[Thresholds, ...]
     episodes: int
     seed: int
+    exact: bool = False  # every (candidate, person) pair its own full episode
 
     def tasks(self) -> list[tuple[int, int]]:
         """(candidate, person) pairs, person-major so partial progress covers all candidates."""
         return [(c, i) for i in range(self.episodes) for c in range(len(self.candidates))]
+
+    def units(self) -> list[tuple[int | None, int]]:
+        """The work units: (candidate, person) pairs when ``exact``, else one unit per person
+        (candidate None) that serves every candidate from shared reference episodes."""
+        if self.exact:
+            return [(c, i) for c, i in self.tasks()]
+        return [(None, i) for i in range(self.episodes)]
 
 
 @dataclass(frozen=True)
@@ -127,6 +140,9 @@ class EpisodeResult:
     t_released: float | None  # the gripper had fully opened
     release_latency_s: float | None  # t_release_cmd - t_take_start (as the demo defines it)
     fault_reason: str | None
+    #: How it was found: ``episode`` (its own full episode), ``reference`` (the reference
+    #: episode of its grace value) or ``shared`` (the reference of another grace value).
+    source: str = field(default="episode", compare=False)
 
     @property
     def false_release(self) -> bool:
@@ -167,6 +183,17 @@ def run_task(job: SweepJob, candidate: int, index: int) -> EpisodeResult:
     )
 
 
+def run_unit(job: SweepJob, unit: tuple[int | None, int]) -> list[EpisodeResult]:
+    """The results of one work unit of :meth:`SweepJob.units`: a pure function of its
+    arguments, the same results either way (handover.tune.shared)."""
+    candidate, index = unit
+    if candidate is not None:
+        return [run_task(job, candidate, index)]
+    from handover.tune.shared import run_person
+
+    return run_person(job, index)
+
+
 # -- local worker processes ----------------------------------------------------------------
 _JOB: SweepJob | None = None
 
@@ -179,9 +206,9 @@ def _init_worker(job: SweepJob) -> None:
     torch.set_num_threads(1)  # one process per core; more threads only contend
 
 
-def _worker_task(task: tuple[int, int]) -> EpisodeResult:
+def _worker_unit(unit: tuple[int | None, int]) -> list[EpisodeResult]:
     assert _JOB is not None
-    return run_task(_JOB, *task)
+    return run_unit(_JOB, unit)
 
 
 def default_workers() -> int:
@@ -197,17 +224,17 @@ def run_local(
 ) -> list[EpisodeResult]:
     """Run every task of ``job`` in ``workers`` processes; results sorted by (candidate, index).
 
-    ``progress(n_done)`` is called after each finished episode.
+    ``progress(n_done)`` is called after each finished unit with the episodes done so far.
     """
     if workers < 1:
         raise ValueError("workers must be >= 1")
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-    tasks = job.tasks()
+    units = job.units()
     results: list[EpisodeResult] = []
-    with context.Pool(min(workers, len(tasks)), _init_worker, (job,)) as pool:
-        for result in pool.imap_unordered(_worker_task, tasks, chunksize=1):
-            results.append(result)
+    with context.Pool(min(workers, len(units)), _init_worker, (job,)) as pool:
+        for unit_results in pool.imap_unordered(_worker_unit, units, chunksize=1):
+            results.extend(unit_results)
             if progress is not None:
                 progress(len(results))
     return sort_results(results)

@@ -1,0 +1,167 @@
+"""The tuner's shared reference episodes give every candidate exactly the result of its own
+full episode: outcome, release command and opening to the cycle, latency, fault, metrics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from behaviors.config import ControllerConfig, GateThresholds, SafetyLimits
+from behaviors.controller import GRAVITY_M_S2
+from behaviors.release_gate import gate_condition
+from handover.config import load_dataclass
+from handover.episode import load_controller_config
+from handover.tune.population import load_population, sample_scenario
+from handover.tune.report import candidate_metrics
+from handover.tune.shared import (
+    GraceWatch,
+    ReferenceRun,
+    open_step,
+    opening_delay_s,
+    reference_config,
+)
+from handover.tune.sweep import SearchGrid, SweepJob, run_task, run_unit
+from robot.backend import GripperState
+from robot.sim.gripper import Gripper
+from robot.sim.params import GripperParams
+
+torch.set_num_threads(1)
+
+#: Quick people who let go and grab again half of the time (grab lapses of 0.5-1 s, which
+#: the two grace values below end differently) or leave after an empty grab.
+POPULATION = """
+name = "lapses"
+[episode]
+release_window_s = 2.0
+settle_s = 1.0
+[timing]
+reach_s = { low = 0.4, high = 0.6 }
+hesitation_s = { low = 0.3, high = 0.5 }
+[payload]
+mass_kg = { low = 0.3, high = 2.0 }
+[first]
+p_tap = 0.0
+p_touch = 0.0
+p_slip = 0.0
+[grab]
+p_regrab = 0.5
+regrab_hold_s = { low = 0.4, high = 0.6 }
+regrab_pause_s = { low = 0.3, high = 0.8 }
+[take]
+delay_s = { low = 0.1, high = 0.4 }
+p_pull = 0.3
+rise_s = { low = 0.2, high = 0.5 }
+[leave]
+p_no_show = 0.2
+p_grab_only = 1.0
+grab_hold_s = { low = 0.3, high = 0.6 }
+[bump]
+p_bump = 0.0
+"""
+#: Four candidates: a quick and a slow dwell, a grace shorter and one longer than the pauses.
+GRID = """
+min_load_share = [0.3]
+min_pull_n = [3.0]
+dwell_s = [0.03, 0.4]
+grace_s = [0.1, 0.6]
+"""
+SEED = 11
+PEOPLE = 4
+
+
+@pytest.fixture(scope="module")
+def job(tmp_path_factory: pytest.TempPathFactory) -> SweepJob:
+    root = tmp_path_factory.mktemp("shared")
+    (root / "lapses.toml").write_text(POPULATION)
+    (root / "grid.toml").write_text(GRID)
+    candidates = tuple(load_dataclass(SearchGrid, root / "grid.toml").candidates())
+    population = load_population(root / "lapses.toml")
+    return SweepJob(population, load_controller_config(None), candidates, PEOPLE, SEED)
+
+
+def test_shared_references_match_full_episodes(job: SweepJob) -> None:
+    fast = [r for i in range(PEOPLE) for r in run_unit(job, (None, i))]
+    full = [run_task(job, r.candidate, r.index) for r in fast]
+    assert [(r.candidate, r.index) for r in fast] == [
+        (c, i) for i in range(PEOPLE) for c in range(len(job.candidates))
+    ]
+    for f, e in zip(fast, full, strict=True):
+        assert f == e, (f, e)  # every field: outcome, times to the cycle, latency, fault
+    for c, thresholds in enumerate(job.candidates):
+        mine = [r for r in fast if r.candidate == c]
+        theirs = [r for r in full if r.candidate == c]
+        assert candidate_metrics(thresholds, mine) == candidate_metrics(thresholds, theirs)
+    # The sample is not trivial: releases and keeps; the long-grace candidates were served
+    # by the short grace's reference for some people and needed their own for others.
+    assert {"released", "kept"} <= {r.outcome for r in full}
+    long_grace = {r.source for r in fast if job.candidates[r.candidate].grace_s == 0.6}
+    assert {"shared", "reference"} <= long_grace
+
+
+def test_exact_mode_runs_one_episode_per_pair(job: SweepJob) -> None:
+    exact = SweepJob(job.population, job.base_config, job.candidates, 2, SEED, exact=True)
+    assert exact.units() == exact.tasks()
+    assert SweepJob(job.population, job.base_config, job.candidates, 2, SEED).units() == [
+        (None, 0),
+        (None, 1),
+    ]
+
+
+def test_a_grace_that_ends_a_lapse_differently_diverges_there() -> None:
+    t = [k * 0.002 for k in range(200)]
+    # Lapse entered at cycle 10; the reference's 0.1 s grace ends it at cycle 60.
+    sent: list[tuple[str, ...]] = [()] * 200
+    sent[10] = ("grab_ended",)
+    sent[60] = ("grace_elapsed",)
+    longer, same = GraceWatch(0.3, 0.1), GraceWatch(0.1, 0.1)
+    shorter = GraceWatch(0.05, 0.1)
+    for k in range(200):
+        for watch in (longer, same, shorter):
+            watch.feed(k, t[k], sent[k])
+    assert longer.diverged_k == 60  # still lapsed where the reference went back to present
+    assert shorter.diverged_k == 35  # back to present 25 cycles before the reference
+    assert same.diverged_k is None
+    # A regrab before either deadline: both paths leave on the grab event, no divergence.
+    sent = [()] * 200
+    sent[10], sent[30] = ("grab_ended",), ("grab",)
+    watch = GraceWatch(0.3, 0.1)
+    for k in range(200):
+        watch.feed(k, t[k], sent[k])
+    assert watch.diverged_k is None
+
+
+def test_the_reference_gate_can_never_release() -> None:
+    base = ControllerConfig()
+    gate = reference_config(base, 0.25).gate
+    assert reference_config(base, 0.25).gestures.grace_s == 0.25
+    limit_n = SafetyLimits().force_limit_n  # any larger force faults before the gate runs
+    max_lift_n = 3.0 * GRAVITY_M_S2  # the heaviest payload, all of it carried
+    for share in np.linspace(0.0, 1.0, 11):
+        for pull in (-limit_n, 0.0, limit_n):
+            assert not gate_condition(True, float(share), max_lift_n, pull, gate)
+    assert gate_condition(True, 1.0, max_lift_n, 0.0, GateThresholds())  # a real gate would
+
+
+def test_open_step_is_where_the_simulated_gripper_opens() -> None:
+    params = GripperParams()
+    period_s = 0.002
+    for release_step in (1234, 2000, 2777):
+        gripper = Gripper(params, np.random.default_rng(release_step))
+        gripper.command(True, 0.0)
+        gripper.step(1.0)
+        gripper.command(False, release_step * period_s)
+        rng = np.random.default_rng(release_step)
+        rng.uniform(params.delay_min_s, params.delay_max_s)
+        delay_s = float(rng.uniform(params.delay_min_s, params.delay_max_s))
+        step = release_step + 1
+        while gripper.step(step * period_s) is not GripperState.OPEN:
+            step += 1
+        assert open_step(release_step, period_s, delay_s) == step
+
+
+def test_an_empty_reference_serves_no_candidate(job: SweepJob) -> None:
+    delay_s = opening_delay_s(sample_scenario(job.population, 0, SEED))
+    assert GripperParams().delay_min_s <= delay_s <= GripperParams().delay_max_s
+    run = ReferenceRun(0.1, {0: (GateThresholds(), 0.1)}, delay_s, 0.002)
+    assert run.serve(0) is None  # nothing recorded: not determined, so a full episode runs

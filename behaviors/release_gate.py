@@ -15,7 +15,7 @@ held on the loop's clock; :func:`release_gate` decides.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 
@@ -25,9 +25,8 @@ from behaviors.config import DirectionXY, GateThresholds
 DWELL_SLACK_S = 1e-9
 
 
-@dataclass(frozen=True, slots=True)
-class GateInputs:
-    """One evaluation of the gate.
+class GateInputs(NamedTuple):
+    """One evaluation of the gate (NamedTuples: immutable and cheap, built every cycle).
 
     ``grab_held``: the detector's current gesture is a grab; ``load_share`` [1]: share of the
     payload's weight the person carries; ``lift_n`` [N]: that share's weight; ``pull_n`` [N]:
@@ -42,8 +41,7 @@ class GateInputs:
     held_s: float
 
 
-@dataclass(frozen=True, slots=True)
-class GateVerdict:
+class GateVerdict(NamedTuple):
     """The gate's decision and why, for the chart's guard and the episode log."""
 
     release: bool
@@ -58,10 +56,7 @@ class GateVerdict:
 
     def as_dict(self) -> dict[str, float | bool]:
         """Return the verdict as a plain dict (for the recorder's ``gate`` field)."""
-        return {name: getattr(self, name) for name in _VERDICT_FIELDS}
-
-
-_VERDICT_FIELDS = tuple(f.name for f in fields(GateVerdict))
+        return self._asdict()
 
 
 def gate_condition(

@@ -117,11 +117,11 @@ class ArmDynamics:
             self._fext = None
             self._z[6] = 0.0  # no contact, no disturbance
             return
-        fext = pin.StdVec_Force()
-        for _ in range(self._model.njoints - 1):
-            fext.append(pin.Force.Zero())
-        fext.append(pin.Force(np.asarray(wrench_joint6, dtype=float)))
-        self._fext = fext
+        if self._fext is None:  # one vector per contact, updated in place while it lasts
+            self._fext = pin.StdVec_Force()
+            for _ in range(self._model.njoints):
+                self._fext.append(pin.Force.Zero())
+        self._fext[self._model.njoints - 1] = pin.Force(np.asarray(wrench_joint6, dtype=float))
 
     def command(self, q_target_rad: np.ndarray) -> None:
         """Hold ``q_target_rad`` [rad] (6,), clipped to the joint range, as the servo's target."""

@@ -57,9 +57,20 @@ class SimTruth:
 
 
 def _wrench_about_sensor(forces_n: np.ndarray, points_m: np.ndarray) -> np.ndarray:
-    force = forces_n.sum(axis=0)
-    torque = np.cross(points_m, forces_n).sum(axis=0)
-    return np.concatenate([force, torque])
+    """The wrench [N, Nm] (6,) of forces (K, 3) at points (K, 3) about the sensor origin.
+
+    Plain floats: a person's few contact points change every cycle of a contact, and numpy's
+    per-call overhead (``np.cross`` alone ~80 us in numpy 2) dwarfs the arithmetic.
+    """
+    fx = fy = fz = tx = ty = tz = 0.0
+    for (px, py, pz), (ax, ay, az) in zip(points_m.tolist(), forces_n.tolist(), strict=True):
+        fx += ax
+        fy += ay
+        fz += az
+        tx += py * az - pz * ay
+        ty += pz * ax - px * az
+        tz += px * ay - py * ax
+    return np.array([fx, fy, fz, tx, ty, tz])
 
 
 class SimUR5e(BackendContext):
@@ -186,7 +197,7 @@ class SimUR5e(BackendContext):
             forces.ndim != 2
             or forces.shape[1:] != (3,)
             or forces.shape != points.shape
-            or not (np.all(np.isfinite(forces)) and np.all(np.isfinite(points)))
+            or not math.isfinite(float(forces.sum()) + float(points.sum()))
         ):
             raise ParameterError(
                 "forces_sensor_n", forces_sensor_n, "need finite (K, 3) forces and points"
@@ -249,11 +260,11 @@ class SimUR5e(BackendContext):
             self._arm.set_external_wrench_joint6(None)
             return
         self._arm.set_external_wrench_joint6(self._flange_in_joint6.act(pin.Force(wrench)).vector)
-        fext = pin.StdVec_Force()
-        for _ in range(6):
-            fext.append(pin.Force.Zero())
-        fext.append(pin.Force(wrench))  # the sensor model's joint 6 frame is the sensor frame
-        self._fext_sensor = fext
+        if self._fext_sensor is None:
+            self._fext_sensor = pin.StdVec_Force()
+            for _ in range(7):
+                self._fext_sensor.append(pin.Force.Zero())
+        self._fext_sensor[6] = pin.Force(wrench)  # the sensor model's joint 6 frame is the sensor
 
     def _measure(self) -> np.ndarray:
         """One raw reading at the current true state; updates the truth's noiseless wrench."""

@@ -168,6 +168,18 @@ def test_external_force_on_the_held_object_appears_in_the_reading() -> None:
     assert np.allclose(sim.read().wrench_sensor, before, atol=0.01)
 
 
+def test_several_contact_points_add_up_to_one_wrench_about_the_sensor() -> None:
+    sim = _sim()
+    forces = np.array([[3.0, -2.0, 6.0], [-1.0, 4.0, 0.5], [0.2, 0.1, -2.0]])
+    points = np.array([[0.02, 0.0, 0.15], [-0.03, 0.01, 0.12], [0.0, 0.04, 0.18]])
+    sim.apply_contact(forces, points)
+    wrench = sim.truth.contact_wrench_sensor
+    np.testing.assert_allclose(wrench[:3], forces.sum(axis=0), atol=1e-12)
+    np.testing.assert_allclose(wrench[3:], np.cross(points, forces).sum(axis=0), atol=1e-12)
+    with pytest.raises(ParameterError, match="forces_sensor_n"):
+        sim.apply_contact(np.array([[np.inf, 0.0, 0.0]]), points[:1])
+
+
 def test_force_on_a_free_object_does_not_reach_the_sensor_but_on_the_gripper_does() -> None:
     sim = _sim(grasp=False)
     sim.sync()

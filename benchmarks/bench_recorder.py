@@ -67,38 +67,63 @@ def _records(rng: np.random.Generator) -> list[CycleRecord]:
     return records
 
 
+def _run(records: list[CycleRecord], path: Path, **mode: bool) -> dict[str, float]:
+    """Write ``records`` with one recorder mode; the loop side's costs per cycle."""
+    times_us: list[float] = []
+    t_all = time.perf_counter()
+    cpu_all = time.process_time()
+    with EpisodeRecorder(path, **mode) as recorder:
+        for record in records:
+            t0 = time.perf_counter_ns()
+            recorder.write(record)
+            times_us.append((time.perf_counter_ns() - t0) / 1000.0)
+        recorder.write_metadata({"summary": {"outcome": "released"}})
+        cpu_loop_s = time.process_time() - cpu_all
+    total_s = time.perf_counter() - t_all  # includes the close: the child finishing the file
+    times_us.sort()
+    n = len(records)
+    return {
+        "median": statistics.median(times_us),
+        "p99": times_us[int(0.99 * n)],
+        "max": times_us[-1],
+        "cpu": 1e6 * cpu_loop_s / n,
+        "wall": 1e6 * total_s / n,
+    }
+
+
+MODES = {
+    "in-process, mcap add_message": {"background": False, "fast_append": False},
+    "in-process, chunk append": {"background": False, "fast_append": True},
+    "writer process (default)": {"background": True, "fast_append": True},
+}
+
+
 def main() -> None:
     records = _records(np.random.default_rng(0))
+    print(f"cycles written: {len(records)} ({len(records) * PERIOD_S:.0f} s of episode)")
+    print(
+        "per cycle [us]; 'loop CPU' is the loop process's CPU time (robust to load), "
+        "'wall' includes open and close"
+    )
+    print(f"{'mode':32s} {'median':>7s} {'p99':>7s} {'max':>8s} {'loop CPU':>9s} {'wall':>7s}")
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "episode.mcap"
-        times_us: list[float] = []
-        t_all = time.perf_counter()
-        cpu_all = time.process_time()
-        with EpisodeRecorder(path) as recorder:
-            for record in records:
-                t0 = time.perf_counter_ns()
-                recorder.write(record)
-                times_us.append((time.perf_counter_ns() - t0) / 1000.0)
-            recorder.write_metadata({"summary": {"outcome": "released"}})
-        total_s = time.perf_counter() - t_all
-        cpu_s = time.process_time() - cpu_all
+        results = {}
+        for name, mode in MODES.items():
+            path = Path(tmp) / f"{len(results)}.mcap"
+            r = results[name] = _run(records, path, **mode)
+            print(
+                f"{name:32s} {r['median']:7.1f} {r['p99']:7.1f} {r['max']:8.1f} "
+                f"{r['cpu']:9.1f} {r['wall']:7.1f}"
+            )
         size_b = path.stat().st_size
         t0 = time.perf_counter()
         log = read_episode(path)
         read_s = time.perf_counter() - t0
-    times_us.sort()
-    print(f"cycles written:            {len(records)} ({len(records) * PERIOD_S:.0f} s of episode)")
-    print(f"write per cycle median:    {statistics.median(times_us):7.1f} us")
-    print(f"write per cycle p99:       {times_us[int(0.99 * len(times_us))]:7.1f} us")
-    print(f"write per cycle max:       {times_us[-1]:7.1f} us (chunk flush or preemption)")
-    print(f"write per cycle mean:      {1e6 * total_s / len(records):7.1f} us (incl. open/close)")
-    cpu_us = 1e6 * cpu_s / len(records)
-    print(f"CPU per cycle mean:        {cpu_us:7.1f} us (process time, robust to load)")
-    print(f"budget ratio (CPU/200us):  {cpu_us / 200.0:7.3f}")
-    print(
-        f"file size:                 {size_b / 1e6:7.2f} MB ({size_b / len(records):.0f} B/cycle)"
-    )
-    print(f"read back:                 {read_s:7.2f} s ({sum(log.topic_counts.values())} messages)")
+    base = results["in-process, mcap add_message"]["cpu"]
+    for name, r in results.items():
+        print(f"loop CPU ratio to mcap add_message, {name}: {r['cpu'] / base:.2f}")
+    print(f"file size: {size_b / 1e6:.2f} MB ({size_b / len(records):.0f} B/cycle)")
+    print(f"read back: {read_s:.2f} s ({sum(log.topic_counts.values())} messages)")
 
 
 if __name__ == "__main__":

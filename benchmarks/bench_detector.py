@@ -59,6 +59,9 @@ class Scores:
     revisions: int = 0
     gestures: int = 0
     seconds: float = 0.0
+    # true gesture -> how many of them ever got an onset (first guess or revision) naming each
+    named: dict[str, dict[str, int]] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)
 
 
 def score(rec: Recording, events: list[GestureEvent], scores: Scores) -> None:
@@ -74,6 +77,10 @@ def score(rec: Recording, events: list[GestureEvent], scores: Scores) -> None:
         if mine:
             scores.contact_latency_s.append(mine[0][1].t_s - a_s)
         right = [e.t_s - a_s for _, e in mine if e.gesture is g]
+        scores.counts[g.value] = scores.counts.get(g.value, 0) + 1
+        row = scores.named.setdefault(g.value, {})
+        for name in {e.gesture.value for _, e in mine}:
+            row[name] = row.get(name, 0) + 1
         scores.gesture_latency_s.setdefault(g.value, []).append(right[0] if right else np.inf)
         if g is Gesture.TAP:
             a, b = int(a_s * fs), int(b_s * fs) + 1
@@ -232,6 +239,17 @@ def main() -> None:
         f"below {LOW_TAP_N:.0f} N: {scores.low_taps_found / max(scores.low_taps, 1):.1%} "
         f"of {scores.low_taps}"
     )
+    print("onset confusion (share of each true gesture ever given an onset naming ...):")
+    for g in ("tap", "touch", "grab", "slip"):
+        n_g = scores.counts.get(g, 0)
+        row = scores.named.get(g, {})
+        cells = ", ".join(
+            f"{h} {row.get(h, 0)}/{n_g}" for h in ("tap", "touch", "grab", "slip") if h != g
+        )
+        print(f"  {g:5s} (n = {n_g}): {cells}")
+    false_grab = sum(scores.named.get(g, {}).get("grab", 0) for g in ("tap", "touch", "slip"))
+    others = sum(scores.counts.get(g, 0) for g in ("tap", "touch", "slip"))
+    print(f"  taps, touches and slips ever named a grab: {false_grab} of {others}")
     print(
         f"onsets outside any gesture: {scores.stray_onsets} in {scores.seconds / 60:.1f} min; "
         f"revisions per gesture: {scores.revisions / max(scores.gestures, 1):.2f}"

@@ -14,6 +14,9 @@ stream into events:
   classified at once; unless the network vetoes (no contact), the onset carries its most
   likely contact gesture. A first guess may be revised (every gesture begins like a tap): an
   offset of the guess and an onset of the revision at the same time, both ``revision=True``.
+  Between touch, grab and slip the detector compares the network's shares of the three,
+  smoothed over the last hops (``evidence_tau_s``, 40 ms): a one-hop flicker changes nothing,
+  a steady lead of ``switch_margin`` changes the gesture at once.
   A network that keeps seeing no contact while the gate is held on re-zeroes the gate (the
   baseline moved); a confident network also opens a contact the gate missed (a grab whose
   finger forces cancel).
@@ -35,6 +38,7 @@ from perception.gestures import LABELS, Gesture, GestureEvent
 _CONTACT_KINDS = (Gesture.TAP, Gesture.TOUCH, Gesture.GRAB, Gesture.SLIP)
 _SUSTAINED = (Gesture.TOUCH, Gesture.GRAB, Gesture.SLIP)
 _IDX = {g: LABELS.index(g.value) for g in Gesture}
+_SUSTAINED_IDX = [_IDX[g] for g in _SUSTAINED]
 
 
 class DetectorInputError(PerceptionError, ValueError):
@@ -79,8 +83,9 @@ class DetectorConfig:
     tap_max_s: float = 0.1  # a contact that outlasts this is no tap
     revise_p: float = 0.5  # early revision of a first-guess tap: p(gesture) at least ...
     revise_hops: int = 1  # ... for this many consecutive hops
-    switch_margin: float = 0.15  # change between touch/grab/slip: p above the current's by ...
-    switch_hops: int = 2  # ... for this many consecutive hops
+    switch_margin: float = 0.1  # change between touch/grab/slip: smoothed share above the
+    switch_hops: int = 1  # current's by this much, for this many consecutive hops
+    evidence_tau_s: float = 0.04  # smoothing of the touch/grab/slip shares changes compare
     release_fraction: float = 0.6  # no change while the force is below this share of its peak
     net_onset_p: float = 0.85  # the network opens a contact the gate missed: p(contact) ...
     net_onset_hops: int = 4  # ... for this many consecutive hops
@@ -137,8 +142,11 @@ class GestureDetector:
         self._a_base = 1.0 - math.exp(-self._dt_s / base.baseline_tau_s)
         self._a_noise = 1.0 - math.exp(-self._dt_s / base.noise_tau_s)
         self._off_hold = max(1, round(base.gate_off_hold_s / self._dt_s))
+        self._a_ev = 1.0 - math.exp(-self._hop_samples * self._dt_s / base.evidence_tau_s)
         self._c = int(getattr(model, "input_channels", 3))  # 3: force; 6: force and torque
-        self._buf = np.zeros((2 * self._w, self._c), dtype=np.float32)
+        self._buf = np.zeros((self._w, self._c), dtype=np.float32)  # ring buffer, as pushed
+        self._window = np.zeros((self._w, self._c), dtype=np.float32)  # what the network sees
+        self._predict_window = getattr(model, "predict_window", None)
         self.reset()
 
     @classmethod
@@ -177,6 +185,8 @@ class GestureDetector:
         self._streak_gesture: Gesture | None = None
         self._streak = 0
         self._net_streak = 0
+        self._ev = np.full(3, 1.0 / 3.0)
+        self._ev_fresh = True
         self.last_probabilities = np.zeros(len(LABELS), dtype=np.float64)
         self.last_probabilities[_IDX[Gesture.NO_CONTACT]] = 1.0
         self.last_window_t_s = math.nan
@@ -189,8 +199,8 @@ class GestureDetector:
 
     def window_sensor_n(self) -> np.ndarray:
         """Return the last window, oldest sample first, (W, C) sensor-frame force [N] (C = 3),
-        or force and torque [N, Nm] (C = 6), as pushed (a view)."""
-        return self._buf[self._idx : self._idx + self._w]
+        or force and torque [N, Nm] (C = 6), as pushed (a copy)."""
+        return np.concatenate((self._buf[self._idx :], self._buf[: self._idx]))
 
     # -- the per-sample path ---------------------------------------------------------------------
 
@@ -208,7 +218,7 @@ class GestureDetector:
             )
         values = f[: self._c].tolist()
         fx, fy, fz = values[0], values[1], values[2]
-        if not all(math.isfinite(v) for v in values):
+        if not math.isfinite(math.fsum(values)) and not all(math.isfinite(v) for v in values):
             raise DetectorInputError(f"force_sensor_n is not finite at t = {t_s} s: {f}")
         if not t_s > self._t_last:
             raise DetectorInputError(f"t_s must increase: {t_s} after {self._t_last}")
@@ -222,10 +232,9 @@ class GestureDetector:
             self._base = [fx, fy, fz]
             self._base_torque = list(self._torque)
         self._n += 1
-        row = values
-        self._buf[self._idx] = row
-        self._buf[self._idx + self._w] = row
-        self._idx = (self._idx + 1) % self._w
+        # One row per sample; the window is put in order when it is classified (every hop).
+        self._buf[self._idx] = values
+        self._idx = self._idx + 1 if self._idx + 1 < self._w else 0
 
         events: list[GestureEvent] = []
         self._since_hop += 1
@@ -287,8 +296,14 @@ class GestureDetector:
     def _classify(self, t_s: float, scheduled: bool = True) -> None:
         # The network sees the contact force: the window minus the gate's no-contact baseline.
         base = self._base + self._base_torque if self._c == 6 else self._base
-        window = self.window_sensor_n() - np.asarray(base, dtype=np.float32)
-        p = np.asarray(self.model.predict_proba(window[np.newaxis]), dtype=np.float64)[0]
+        base32 = np.asarray(base, dtype=np.float32)
+        i, window = self._idx, self._window
+        np.subtract(self._buf[i:], base32, out=window[: self._w - i])
+        np.subtract(self._buf[:i], base32, out=window[self._w - i :])
+        if self._predict_window is not None:
+            p = self._predict_window(window)
+        else:
+            p = np.asarray(self.model.predict_proba(window[np.newaxis]), dtype=np.float64)[0]
         self.last_probabilities = p
         if scheduled:
             self.last_window_t_s = t_s
@@ -310,6 +325,7 @@ class GestureDetector:
         self._pending_t = None
         self._opened_by_net = not self._gate
         self._contact_t0 = t_s
+        self._ev_fresh = True
         self._streak_gesture, self._streak = None, 0
         if not self._gate:
             self._gate_off_since = t_s
@@ -329,6 +345,17 @@ class GestureDetector:
         events.append(self._event(t_s, "onset", g, self._contact_confidence(g), True))
         self.current = g
         self._streak_gesture, self._streak = None, 0
+
+    def _update_evidence(self, p: np.ndarray) -> np.ndarray:
+        """Return the smoothed shares of touch, grab and slip (:data:`_SUSTAINED` order) among
+        the three, after folding in ``p``; a fresh contact starts from ``p``'s shares."""
+        q = p[_SUSTAINED_IDX]
+        q = q / max(float(q.sum()), 1e-9)
+        if self._ev_fresh:
+            self._ev, self._ev_fresh = q, False
+        else:
+            self._ev = self._ev + self._a_ev * (q - self._ev)
+        return self._ev
 
     def _decide(self, t_s: float, events: list[GestureEvent]) -> None:
         cfg, p = self.config, self.last_probabilities
@@ -372,6 +399,7 @@ class GestureDetector:
                 events.append(self._close(t_s))
                 return
         age_s = t_s - self._contact_t0
+        ev = self._update_evidence(p)
         if self.current is Gesture.TAP:
             if best is self._streak_gesture and p[_IDX[best]] >= cfg.revise_p:
                 self._streak += 1
@@ -384,7 +412,9 @@ class GestureDetector:
                 self._revise(t_s, best, events)
             return
         releasing = self.gate_magnitude_n < cfg.release_fraction * self._peak_n
-        margin = p[_IDX[best]] - p[_IDX[self.current]]
+        k_best = int(np.argmax(ev))
+        best = _SUSTAINED[k_best]
+        margin = ev[k_best] - ev[_SUSTAINED.index(self.current)]
         if best is not self.current and margin >= cfg.switch_margin and not releasing:
             self._streak = self._streak + 1 if best is self._streak_gesture else 1
             self._streak_gesture = best

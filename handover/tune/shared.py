@@ -28,7 +28,8 @@ A candidate with another grace value follows the reference until a grab lapse th
 grace would end differently (:class:`GraceWatch` finds that cycle). If it releases before
 that cycle it is served here; otherwise it needs the reference of its own grace value. Any
 case not covered (the reference's chart leaving those states while the gripper opens, a
-reference stopped before a candidate's opening) runs the candidate's full episode instead.
+reference stopped before a candidate's opening, an opening after the episode's time limit)
+runs the candidate's full episode instead.
 The one premise: after the fingers opened, nothing changes the verdict (the object has left;
 the fault rules, which "win" in the verdict, are not tripped by the arm retreating without
 it). tests/handover/test_tune_shared.py checks the whole against full episodes.
@@ -102,20 +103,22 @@ class GateReplay:
         self._dwell = DwellTracker()
         self.release_k: int | None = None
 
-    def feed(self, k: int, t_s: float, sent: tuple[str, ...], gate: dict | None) -> bool:
-        """Cycle ``k``; returns True on the cycle this candidate releases."""
+    def feed(
+        self,
+        k: int,
+        t_s: float,
+        entered_engaged: bool,
+        gate: tuple[bool, float, float, float] | None,
+    ) -> bool:
+        """Cycle ``k`` (``gate``: the gate's inputs grab held, load share, lift [N], pull [N]
+        if the controller evaluated it); returns True on the cycle this candidate releases."""
         if self.release_k is not None:
             return False
-        if "grab" in sent:  # engaged was (re-)entered this cycle: the controller resets
+        if entered_engaged:  # (re-)entered this cycle, before the gate ran: the dwell resets
             self._dwell.reset()
         if gate is None:
             return False
-        grab, share, lift, pull = (
-            bool(gate["grab_held"]),
-            float(gate["load_share"]),
-            float(gate["lift_n"]),
-            float(gate["pull_n"]),
-        )
+        grab, share, lift, pull = gate
         held_s = self._dwell.update(t_s, gate_condition(grab, share, lift, pull, self.thresholds))
         if release_gate(GateInputs(grab, share, lift, pull, held_s), self.thresholds).release:
             self.release_k = k
@@ -182,13 +185,17 @@ class ReferenceRun:
         candidates: dict[int, tuple[GateThresholds, float]],
         delay_s: float,
         period_s: float,
+        n_cycles: int,
     ) -> None:
         self.grace_s = reference_grace_s
+        self.n_cycles = n_cycles  # the episode's control cycles at most (its time limit)
         self.delay_s = delay_s
         self.period_s = period_s
         self.replays = {c: GateReplay(gate) for c, (gate, _) in candidates.items()}
         self.grace_of = {c: grace for c, (_, grace) in candidates.items()}
         self.watches = {g: GraceWatch(g, reference_grace_s) for g in set(self.grace_of.values())}
+        self._live = list(self.replays.values())  # not released yet
+        self._watching = [w for g, w in self.watches.items() if g != reference_grace_s]
         self.t_s: list[float] = []
         self.state: list[str] = []
         self.holding: list[bool] = []
@@ -211,16 +218,28 @@ class ReferenceRun:
         self.holding.append(bool(truth.get("holding", False)))
         self.take_start_s.append(truth.get("take_start_s"))
         sent = outputs.events_sent
-        for watch in self.watches.values():
+        for watch in self._watching:
             watch.feed(k, t, sent)
-        for replay in self.replays.values():
-            if replay.feed(k, t, sent, record.gate):
-                self._horizon_k = max(self._horizon_k, self.open_k(k) - 1)
+        g = record.gate
+        if sent or g is not None:
+            inputs = None
+            if g is not None:
+                inputs = (
+                    bool(g["grab_held"]),
+                    float(g["load_share"]),
+                    float(g["lift_n"]),
+                    float(g["pull_n"]),
+                )
+            entered = "grab" in sent  # only a transition into engaged accepts it
+            for replay in self._live:
+                if replay.feed(k, t, entered, inputs):
+                    self._horizon_k = max(self._horizon_k, self.open_k(k) - 1)
+            self._live = [r for r in self._live if r.release_k is None]
         self.final = outputs
         if outputs.done:
             return True  # the tail after the final state changes nothing the tuner keeps
         if k >= self._horizon_k and all(
-            replay.release_k is not None or self._diverged(c) for c, replay in self.replays.items()
+            self._diverged(c) for c, r in self.replays.items() if r.release_k is None
         ):
             self.stopped_early = True
             return True
@@ -241,8 +260,8 @@ class ReferenceRun:
         diverged_k = self.watches[self.grace_of[candidate]].diverged_k
         if release_k is not None and (diverged_k is None or release_k < diverged_k):
             o = self.open_k(release_k)
-            if o - 1 >= len(self.t_s):
-                return None
+            if o >= self.n_cycles or o - 1 >= len(self.t_s):
+                return None  # the episode ends before cycle o records the opening, or unseen
             if any(s not in HANDLING for s in self.state[release_k:o]):
                 return None
             assert self.step0 is not None
@@ -292,6 +311,7 @@ def run_person(job: SweepJob, index: int) -> list[EpisodeResult]:
 
     scenario = sample_scenario(job.population, index, job.seed)
     period_s = load_sim_params(overrides=scenario.sensor).arm.period_s
+    n_cycles = int(round(scenario.time_limit_s / period_s))  # as handover.episode.drive
     delay_s = opening_delay_s(scenario)
     gates = {c: t.apply(job.base_config).gate for c, t in enumerate(job.candidates)}
     results: dict[int, EpisodeResult] = {}
@@ -304,6 +324,7 @@ def run_person(job: SweepJob, index: int) -> list[EpisodeResult]:
             {c: (gates[c], job.candidates[c].grace_s) for c in pending},
             delay_s,
             period_s,
+            n_cycles,
         )
         config = reference_config(job.base_config, grace_s)
         options = EpisodeOptions(controller=config, write=False, progress=False, observer=run)

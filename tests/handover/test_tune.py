@@ -133,3 +133,19 @@ def test_failing_episode_replays_to_the_same_outcome(
     assert code == 1, err  # the outcome differs from the expectation, as in the sweep
     summary = json.loads(out)
     assert (summary["outcome"], summary["expected"]) == ("kept", "released")
+
+
+def test_exact_mode_gives_the_same_sweep(tuned: tuple[Path, dict, str]) -> None:
+    root, payload, _ = tuned
+    argv = ["tune", "--population", str(root / "tiny.toml"), "--grid", str(root / "grid.toml")]
+    argv += ["--episodes", str(EPISODES), "--seed", str(SEED), "--workers", "1", "--exact"]
+    argv += ["--json", "--out", str(root / "exact")]
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    assert code == 0, err.getvalue()
+    assert "each its own episode" in err.getvalue()
+    assert json.loads(out.getvalue()) == payload  # one full episode per pair: same figures
+    fast = sorted(p.relative_to(root / "out") for p in (root / "out" / "failures").rglob("*"))
+    exact = sorted(p.relative_to(root / "exact") for p in (root / "exact" / "failures").rglob("*"))
+    assert fast == exact

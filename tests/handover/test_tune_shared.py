@@ -163,5 +163,5 @@ def test_open_step_is_where_the_simulated_gripper_opens() -> None:
 def test_an_empty_reference_serves_no_candidate(job: SweepJob) -> None:
     delay_s = opening_delay_s(sample_scenario(job.population, 0, SEED))
     assert GripperParams().delay_min_s <= delay_s <= GripperParams().delay_max_s
-    run = ReferenceRun(0.1, {0: (GateThresholds(), 0.1)}, delay_s, 0.002)
+    run = ReferenceRun(0.1, {0: (GateThresholds(), 0.1)}, delay_s, 0.002, 4000)
     assert run.serve(0) is None  # nothing recorded: not determined, so a full episode runs

@@ -138,6 +138,10 @@ class DetectorModel:
         self.net = net or DetectorNet(header.architecture, header.window_samples, len(LABELS), c)
         self.net.eval()
         self._inv_scale = torch.from_numpy(1.0 / scale).view(1, c, 1)
+        # predict_window's preallocated input: one (1, C, W) window, shared with a tensor.
+        self._inv_scale_col = (1.0 / scale).reshape(c, 1)
+        self._one = np.zeros((1, c, header.window_samples), dtype=np.float32)
+        self._one_t = torch.from_numpy(self._one)
 
     @property
     def window_samples(self) -> int:
@@ -165,6 +169,22 @@ class DetectorModel:
         with torch.inference_mode():
             p = torch.softmax(self.logits(torch.from_numpy(x)), dim=1)
         return p.numpy().astype(np.float64)
+
+    def predict_window(self, window_sensor: np.ndarray) -> np.ndarray:
+        """Return the (5,) class probabilities of one (W, C) float32 window, the same numbers as
+        ``predict_proba(window[None])[0]`` (bit for bit) without its per-call allocations: the
+        detector's hot path. Not reentrant (one preallocated input buffer per model)."""
+        if window_sensor.shape != (self.window_samples, self.input_channels):
+            raise ParameterError(
+                "window_sensor",
+                window_sensor.shape,
+                f"expected ({self.window_samples}, {self.input_channels})",
+            )
+        # The same float32 products as logits(): channel / scale, here into a contiguous buffer.
+        np.multiply(window_sensor.T, self._inv_scale_col, out=self._one[0])
+        with torch.inference_mode():
+            p = torch.softmax(self.net(self._one_t), dim=1)
+        return p.numpy()[0].astype(np.float64)
 
     def save(self, path: str | Path) -> None:
         """Write the model file (weights and JSON header) to ``path``."""

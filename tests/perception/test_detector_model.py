@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from perception.errors import ModelFileError
+from perception.errors import ModelFileError, ParameterError
 from perception.gestures import LABELS, Gesture
 from perception.models.detector_model import (
     Architecture,
@@ -123,3 +123,12 @@ def test_the_shipped_model_loads_with_its_provenance() -> None:
     assert set(h.training["subjects"]["test"]).isdisjoint(h.training["subjects"]["train"])
     assert 0.0 < h.accuracy["test"] <= 1.0
     assert Gesture.TAP.value in h.accuracy["test_recall"]
+
+
+def test_one_window_fast_path_gives_the_same_probabilities_bit_for_bit() -> None:
+    model = load_default_detector_model()
+    x = np.random.default_rng(12).normal(0.0, 2.0, (5, 300, 3)).astype(np.float32)
+    for window in x:
+        assert np.array_equal(model.predict_window(window), model.predict_proba(window[None])[0])
+    with pytest.raises(ParameterError):
+        model.predict_window(x[0, :200])

@@ -138,10 +138,21 @@ class DetectorModel:
         self.net = net or DetectorNet(header.architecture, header.window_samples, len(LABELS), c)
         self.net.eval()
         self._inv_scale = torch.from_numpy(1.0 / scale).view(1, c, 1)
-        # predict_window's preallocated input: one (1, C, W) window, shared with a tensor.
+        # predict_window's preallocated input: one window as (1, C, 1, W), shared with a tensor,
+        # and views of the weights as 2-D convolutions (conv1d would add per-layer reshapes;
+        # views, so a later load_state_dict or training step is seen).
         self._inv_scale_col = (1.0 / scale).reshape(c, 1)
-        self._one = np.zeros((1, c, header.window_samples), dtype=np.float32)
+        self._one = np.zeros((1, c, 1, header.window_samples), dtype=np.float32)
         self._one_t = torch.from_numpy(self._one)
+        self._convs_2d = [
+            (
+                conv.weight.detach().unsqueeze(2),
+                conv.bias,
+                (1, conv.stride[0]),
+                (0, conv.padding[0]),
+            )
+            for conv in (cast(nn.Conv1d, m) for m in self.net.convs)
+        ]
 
     @property
     def window_samples(self) -> int:
@@ -172,8 +183,9 @@ class DetectorModel:
 
     def predict_window(self, window_sensor: np.ndarray) -> np.ndarray:
         """Return the (5,) class probabilities of one (W, C) float32 window, the same numbers as
-        ``predict_proba(window[None])[0]`` (bit for bit) without its per-call allocations: the
-        detector's hot path. Not reentrant (one preallocated input buffer per model)."""
+        ``predict_proba(window[None])[0]`` (bit for bit: the same kernels) without its per-call
+        checks, allocations and reshapes: the detector's hot path, in eval mode (no dropout).
+        Not reentrant (one preallocated input buffer per model)."""
         if window_sensor.shape != (self.window_samples, self.input_channels):
             raise ParameterError(
                 "window_sensor",
@@ -181,9 +193,13 @@ class DetectorModel:
                 f"expected ({self.window_samples}, {self.input_channels})",
             )
         # The same float32 products as logits(): channel / scale, here into a contiguous buffer.
-        np.multiply(window_sensor.T, self._inv_scale_col, out=self._one[0])
+        np.multiply(window_sensor.T, self._inv_scale_col, out=self._one[0, :, 0])
         with torch.inference_mode():
-            p = torch.softmax(self.net(self._one_t), dim=1)
+            x = self._one_t
+            for weight, bias, stride, padding in self._convs_2d:
+                x = F.relu(F.conv2d(x, weight, bias, stride, padding))  # type: ignore[arg-type]
+            logits = F.linear(x.flatten(1), self.net.head.weight, self.net.head.bias)
+            p = torch.softmax(logits, dim=1)
         return p.numpy()[0].astype(np.float64)
 
     def save(self, path: str | Path) -> None:

@@ -3,7 +3,9 @@
 Prints, per scenario, the outcome against its expectation, the release latency (release
 command minus the ground-truth take start), the controller's per-cycle compute (p50, p99,
 max; the simulator's step excluded) and the real-time factor of the whole episode
-(simulator + controller + recorder when --record); then the medians over scenarios.
+(simulator + controller + recorder when --record) by the wall clock, and by this process's
+CPU time over the episode's cycles (robust when other jobs share the cores; the recorder's
+writer process, on the other core, is not in it); then the medians over scenarios.
 Wall-clock figures depend on the machine's load: compare ratios within one run.
 
     .venv/bin/python benchmarks/bench_demo.py [--record] [--repeat N]
@@ -12,13 +14,17 @@ Wall-clock figures depend on the machine's load: compare ratios within one run.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import tempfile
+import time
 from pathlib import Path
 
 import torch
 
+from behaviors.controller import ControllerOutputs
 from handover.episode import EpisodeOptions, run_episode
+from handover.record.cycle import CycleRecord
 from handover.world.scenario import load_scenario, shipped_scenarios
 
 
@@ -30,34 +36,43 @@ def main() -> None:
     torch.set_num_threads(1)
     latencies: list[float] = []
     p99s: list[float] = []
+    cpu_p99s: list[float] = []
     rtfs: list[float] = []
+    cpu_rtfs: list[float] = []
     passed = 0
     names = shipped_scenarios()
     print(
         f"{'scenario':18s} {'outcome':9s} {'expect':9s} {'latency':>8s} "
-        f"{'p50 us':>7s} {'p99 us':>7s} {'max us':>8s} {'rtf':>6s}"
+        f"{'p50 us':>7s} {'p99 us':>7s} {'max us':>8s} {'rtf':>6s} {'cpu rtf':>7s}"
     )
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
             runs = []
+            cpu_rtf_runs = []
             for k in range(args.repeat):
                 out = Path(tmp) / f"{name}-{k}"
                 options = EpisodeOptions(out_dir=out, write=args.record, progress=False)
+                clock = _CpuClock()
+                options = dataclasses.replace(options, observer=clock)
                 runs.append(run_episode(load_scenario(name), options))
+                cpu_rtf_runs.append(clock.rtf())
             s = runs[0]
             rtf = statistics.median(r["rtf"] for r in runs)
+            cpu_rtf = statistics.median(cpu_rtf_runs)
+            cpu_rtfs.append(cpu_rtf)
             p99 = statistics.median(r["cycle_time_us"]["p99"] for r in runs)
             passed += s["passed"]
             lat = s["release_latency_s"]
             if s["expected"] == "released" and lat is not None:
                 latencies.append(lat)
             p99s.append(p99)
+            cpu_p99s.append(statistics.median(r["cycle_cpu_us"]["p99"] for r in runs))
             rtfs.append(rtf)
             lat_txt = f"{lat * 1e3:6.0f}ms" if lat is not None else "     -  "
             c = s["cycle_time_us"]
             print(
                 f"{name:18s} {s['outcome']:9s} {s['expected']:9s} {lat_txt:>8s} "
-                f"{c['p50']:7.0f} {p99:7.0f} {c['max']:8.0f} {rtf:6.1f}"
+                f"{c['p50']:7.0f} {p99:7.0f} {c['max']:8.0f} {rtf:6.1f} {cpu_rtf:7.1f}"
             )
     print(f"\npassed {passed}/{len(names)}")
     if latencies:
@@ -67,11 +82,37 @@ def main() -> None:
         )
     print(
         f"per-cycle compute p99: median {statistics.median(p99s):.0f} us, worst {max(p99s):.0f} us"
+        f" (wall clock); median {statistics.median(cpu_p99s):.0f} us, worst "
+        f"{max(cpu_p99s):.0f} us (thread CPU clock: preemption by other jobs excluded)"
     )
     print(
         f"real-time factor: median {statistics.median(rtfs):.1f}x, slowest {min(rtfs):.1f}x"
         f" ({'with' if args.record else 'without'} recording)"
     )
+    print(
+        f"real-time factor by this process's CPU time over the cycles: median "
+        f"{statistics.median(cpu_rtfs):.1f}x, slowest {min(cpu_rtfs):.1f}x"
+    )
+
+
+class _CpuClock:
+    """An episode observer noting the episode time and the process CPU time of every cycle."""
+
+    def __init__(self) -> None:
+        self.first: tuple[float, float] | None = None
+        self.last: tuple[float, float] = (0.0, 0.0)
+
+    def __call__(self, record: CycleRecord, outputs: ControllerOutputs) -> bool:
+        del outputs
+        now = (record.t_s, time.process_time())
+        if self.first is None:
+            self.first = now
+        self.last = now
+        return False  # never stops the episode
+
+    def rtf(self) -> float:
+        assert self.first is not None
+        return (self.last[0] - self.first[0]) / max(self.last[1] - self.first[1], 1e-9)
 
 
 if __name__ == "__main__":

@@ -2,12 +2,14 @@
 
 Prints, measured in one run on this machine (one torch thread):
 
-- the cost of classifying one window (median) and of ``push`` per 500 Hz sample (median of the
-  samples without a classification, of those with one, and the mean);
+- the cost of classifying one window (median; the detector's ``predict_window`` and a batch of
+  one through ``predict_proba``) and of ``push`` per 500 Hz sample (median of the samples
+  without a classification, of those with one, and the mean);
 - on recordings of the model's held-out test subjects (new recordings, never trained on):
   contact onset latency, correct-gesture onset latency per gesture (median, 95th percentile,
-  share never found), tap recall overall and for taps below 3 N at the sensor, and onsets
-  outside any gesture;
+  share never found), tap recall overall and for taps below 3 N at the sensor, the onset
+  confusion (how many true gestures of each kind ever got an onset naming another, above all
+  a grab: the chart releases on a grab), and onsets outside any gesture;
 - false onsets per 10 minutes of no-contact signal: the dataset's no-contact background of
   each test subject (sensor noise, offset, drift, arm vibration) and, when the robot simulation
   is importable, the compensated wrench of the simulated UR5e moving through Ruckig
@@ -105,11 +107,14 @@ def timing(model: DetectorModel, rec: Recording) -> dict[str, float]:
     x = rec.wrench_sensor[:300, : model.input_channels][None].astype(np.float32)
     for _ in range(100):
         model.predict_proba(x)
-    per_window = []
+    per_window, per_batch = [], []
     for _ in range(2000):
         t0 = time.perf_counter()
+        model.predict_window(x[0])
+        t1 = time.perf_counter()
         model.predict_proba(x)
-        per_window.append(time.perf_counter() - t0)
+        per_window.append(t1 - t0)
+        per_batch.append(time.perf_counter() - t1)
     detector = GestureDetector(model)
     plain, hop = [], []
     n_hop = detector._hop_samples
@@ -120,6 +125,7 @@ def timing(model: DetectorModel, rec: Recording) -> dict[str, float]:
         (hop if (k + 1) % n_hop == 0 else plain).append(time.perf_counter() - t0)
     return {
         "window_ms": float(np.median(per_window)) * 1e3,
+        "batch_of_one_ms": float(np.median(per_batch)) * 1e3,
         "push_plain_us": float(np.median(plain)) * 1e6,
         "push_hop_us": float(np.median(hop)) * 1e6,
         "push_mean_us": float(np.mean(plain + hop)) * 1e6,
@@ -208,7 +214,10 @@ def main() -> None:
     recs = [r for i in test_ids for r in subject_recordings(seed, i, args.minutes, round_index=5)]
 
     t = timing(model, recs[0])
-    print(f"classify one window: median {t['window_ms']:.3f} ms (one thread)")
+    print(
+        f"classify one window: median {t['window_ms']:.3f} ms (predict_window, the detector's "
+        f"path; predict_proba of a batch of one {t['batch_of_one_ms']:.3f} ms; one thread)"
+    )
     print(
         f"push one sample: median {t['push_plain_us']:.1f} us without classification, "
         f"{t['push_hop_us']:.1f} us with one; mean {t['push_mean_us']:.1f} us "

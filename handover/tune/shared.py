@@ -145,6 +145,8 @@ class GraceWatch:
         self._entry_k = -1
 
     def feed(self, k: int, t_s: float, sent: tuple[str, ...]) -> None:
+        """Cycle ``k`` at ``t_s`` [s] with the chart events the reference sent, in order;
+        sets :attr:`diverged_k` on the first cycle the two charts differ."""
         if self._same or self.diverged_k is not None:
             return
         for event in sent:

@@ -3,6 +3,8 @@ full episode: outcome, release command and opening to the cycle, latency, fault,
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 import torch
@@ -165,3 +167,77 @@ def test_an_empty_reference_serves_no_candidate(job: SweepJob) -> None:
     assert GripperParams().delay_min_s <= delay_s <= GripperParams().delay_max_s
     run = ReferenceRun(0.1, {0: (GateThresholds(), 0.1)}, delay_s, 0.002, 4000)
     assert run.serve(0) is None  # nothing recorded: not determined, so a full episode runs
+
+
+PERIOD_S = 0.002
+STEP0 = 100  # the simulator step of the first control cycle
+
+
+def _feed(run: ReferenceRun, cycles: int, **change: object) -> list[bool]:
+    """Feed ``run`` a made-up reference: present, then a grab at cycle 10 carrying half the
+    weight (5 N); the person holds the object from cycle 60 on. ``change`` overrides a cycle's
+    field: ``state_K``, ``holding_K``, ``done_K`` (K a cycle). Returns the stop answers."""
+    stops = []
+    for k in range(cycles):
+        engaged = k >= 10
+        state = change.get(f"state_{k}", "engaged" if engaged else "present")
+        gate = {"grab_held": True, "load_share": 0.5, "lift_n": 5.0, "pull_n": 0.0}
+        holding = change.get(f"holding_{k}", k >= 60)
+        record = SimpleNamespace(
+            t_s=(STEP0 + k) * PERIOD_S,
+            truth={"holding": holding, "take_start_s": 0.2 if k >= 10 else None},
+            gate=gate if engaged else None,
+        )
+        done = bool(change.get(f"done_{k}", False))
+        outputs = SimpleNamespace(
+            state=state,
+            events_sent=("grab",) if k == 10 else (),
+            done=done,
+            outcome="kept" if done else None,
+            fault_reason=None,
+        )
+        stops.append(run(record, outputs))  # type: ignore[arg-type]
+        if stops[-1]:
+            break
+    return stops
+
+
+QUICK = GateThresholds(min_load_share=0.3, min_pull_n=3.0, dwell_s=0.01, min_lift_n=1.0)
+NEVER = GateThresholds(min_load_share=0.9, min_pull_n=3.0, dwell_s=0.01, min_lift_n=1.0)
+DELAY_S = 0.101  # command at step 115 (0.23 s): open at step 166 (0.332 s), cycle 66
+
+
+def test_a_release_is_judged_on_the_cycle_before_the_fingers_open() -> None:
+    run = ReferenceRun(0.2, {0: (QUICK, 0.2)}, DELAY_S, PERIOD_S, 1000)
+    stops = _feed(run, 200)
+    assert len(stops) == 66 and stops[-1]  # stopped once cycle 65 (o - 1) was seen
+    served = run.serve(0)
+    assert served is not None
+    assert (served.outcome, served.t_release_cmd, served.t_released) == ("released", 0.23, 0.332)
+    assert served.release_latency_s == 0.03 and served.t_take_start == 0.2
+    run = ReferenceRun(0.2, {0: (QUICK, 0.2)}, DELAY_S, PERIOD_S, 1000)
+    _feed(run, 200, holding_65=False)
+    dropped = run.serve(0)
+    assert dropped is not None and dropped.outcome == "dropped"
+
+
+def test_what_a_reference_cannot_tell_is_left_to_a_full_episode() -> None:
+    run = ReferenceRun(0.2, {0: (QUICK, 0.2)}, DELAY_S, PERIOD_S, 1000)
+    _feed(run, 200, state_40="present")  # the loop would treat the arm differently
+    assert run.serve(0) is None
+    run = ReferenceRun(0.2, {0: (QUICK, 0.2)}, DELAY_S, PERIOD_S, 66)
+    _feed(run, 66)  # the time limit ends the episode before cycle 66 records the opening
+    assert run.serve(0) is None
+    run = ReferenceRun(0.2, {0: (QUICK, 0.2)}, DELAY_S, PERIOD_S, 67)
+    _feed(run, 67)
+    assert run.serve(0) is not None
+
+
+def test_a_candidate_that_never_releases_gets_the_references_outcome() -> None:
+    run = ReferenceRun(0.2, {0: (QUICK, 0.2), 1: (NEVER, 0.2)}, DELAY_S, PERIOD_S, 1000)
+    stops = _feed(run, 300, done_250=True)
+    assert len(stops) == 251  # ran on for candidate 1 until the controller finished
+    kept = run.serve(1)
+    assert kept is not None and (kept.outcome, kept.t_release_cmd) == ("kept", None)
+    served = run.serve(0)
+    assert served is not None and served.outcome == "released"

@@ -131,13 +131,27 @@ class SafetyMonitor:
         """Return the first fault this cycle's readings fire, or None."""
         raw = _values(raw_wrench_sensor, 6)
         force = _values(contact_force_base_n, 3)
-        self._repeats = frozen_count(self._previous, raw, self._repeats)
+        self._repeats = self._repeats + 1 if raw == self._previous else 0
         self._previous = raw
         self._overruns = self._overruns + 1 if cycle_overrun else 0
+        limits = self.limits
+        # Fast path (every cycle of a healthy sensor): all finite, far from every limit.
+        if math.isfinite(sum(raw) + sum(force) + held_mass_kg):
+            f_max = max(abs(raw[0]), abs(raw[1]), abs(raw[2]))
+            t_max = max(abs(raw[3]), abs(raw[4]), abs(raw[5]))
+            force_norm = math.hypot(force[0], force[1], force[2])
+            if (
+                f_max < limits.saturation_margin * limits.sensor_force_range_n
+                and t_max < limits.saturation_margin * limits.sensor_torque_range_nm
+                and self._repeats <= limits.frozen_cycles_max
+                and force_norm <= limits.force_limit_n
+                and self._overruns < limits.overrun_cycles_max
+            ):
+                return None
         return (
             check_finite(raw, force, held_mass_kg)
-            or check_saturation(raw, self.limits)
-            or check_frozen(self._repeats, self.limits)
-            or check_force_limit(math.hypot(*force), self.limits)
-            or check_overrun(self._overruns, self.limits)
+            or check_saturation(raw, limits)
+            or check_frozen(self._repeats, limits)
+            or check_force_limit(math.hypot(*force), limits)
+            or check_overrun(self._overruns, limits)
         )

@@ -138,7 +138,7 @@ class HandoverLoop:
         )
         self._com_prior = np.array([0.0, 0.0, tcp_offset_m])
         self._gravity_base = np.array([0.0, 0.0, -1.0])
-        self._q_cmd = np.array(state.q_rad)
+        self._q_cmd = state.q_rad  # read-only (RobotState): shared, never written
         self._gripper_cmd: bool | None = None
         self._state = ""
         self._fault_pending: str | None = None
@@ -240,15 +240,16 @@ class HandoverLoop:
         force_base: np.ndarray,
         **fields: Any,
     ) -> CycleRecord:
-        """This cycle's record; the arrays are copies (the loop's buffers are reused)."""
+        """This cycle's record. No copies: the state's and the command's arrays are read-only,
+        the contact arrays are new every cycle, and nothing writes into any of them later."""
         return CycleRecord(
             t_s=state.t_s,
-            q_rad=np.array(state.q_rad),
-            dq_rad_s=np.array(state.dq_rad_s),
-            q_cmd_rad=self._q_cmd.copy(),
-            wrench_raw_sensor=np.array(raw),
-            wrench_contact_sensor=np.array(contact_sensor),
-            force_contact_base_n=np.array(force_base),
+            q_rad=state.q_rad,
+            dq_rad_s=state.dq_rad_s,
+            q_cmd_rad=self._q_cmd,
+            wrench_raw_sensor=raw,
+            wrench_contact_sensor=contact_sensor,
+            force_contact_base_n=force_base,
             held_mass_kg=self.held.object_mass_kg,
             gripper=state.gripper.value,
             gripper_opening=state.gripper_opening,
@@ -307,7 +308,7 @@ class HandoverLoop:
     def _step_motion(self, t: float) -> np.ndarray:
         try:
             sample = self.trajectory.step()
-            self._q_cmd = np.array(sample.q_rad)
+            self._q_cmd = sample.q_rad  # read-only (JointSample)
         except Exception as exc:  # Ruckig refused: keep the last command (the arm holds)
             self._fault_pending = f"motion: {exc}"
         return self._q_cmd

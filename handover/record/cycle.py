@@ -1,8 +1,9 @@
 """One control cycle's data as the loop hands it to the recorder.
 
-Arrays are copies owned by the record (the loop reuses its buffers). Optional fields are
-``None`` on cycles where nothing new happened (probabilities only on detector hops, the
-chart state only when it changes), so a recorder writes a topic only when there is news.
+Arrays are shared, not copied: the loop hands over read-only or per-cycle arrays that nothing
+writes into later (a recorder may keep them). Optional fields are ``None`` on cycles where
+nothing new happened (probabilities only on detector hops, the chart state only when it
+changes), so a recorder writes a topic only when there is news.
 """
 
 from __future__ import annotations

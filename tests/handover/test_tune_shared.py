@@ -3,6 +3,7 @@ full episode: outcome, release command and opening to the cycle, latency, fault,
 
 from __future__ import annotations
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -10,10 +11,11 @@ import pytest
 import torch
 
 from behaviors.config import ControllerConfig, GateThresholds, SafetyLimits
-from behaviors.controller import GRAVITY_M_S2
+from behaviors.controller import GRAVITY_M_S2, ControllerOutputs
 from behaviors.release_gate import gate_condition
 from handover.config import load_dataclass
-from handover.episode import load_controller_config
+from handover.episode import EpisodeOptions, load_controller_config, run_episode
+from handover.record.cycle import CycleRecord
 from handover.tune.population import load_population, sample_scenario
 from handover.tune.report import candidate_metrics
 from handover.tune.shared import (
@@ -241,3 +243,23 @@ def test_a_candidate_that_never_releases_gets_the_references_outcome() -> None:
     assert kept is not None and (kept.outcome, kept.t_release_cmd) == ("kept", None)
     served = run.serve(0)
     assert served is not None and served.outcome == "released"
+
+
+def test_an_observer_only_reads_and_can_stop_the_episode(job: SweepJob) -> None:
+    scenario = sample_scenario(job.population, 0, SEED)
+    options = EpisodeOptions(controller=job.base_config, write=False, progress=False)
+    seen: list[float] = []
+
+    def watch(record: CycleRecord, outputs: ControllerOutputs) -> bool:
+        seen.append(record.t_s)
+        return False
+
+    wall = {"cycle_time_us", "cycle_cpu_us", "rtf"}  # wall-clock measurements
+    plain = run_episode(scenario, options)
+    watched = run_episode(scenario, replace(options, observer=watch))
+    assert {k: v for k, v in watched.items() if k not in wall} == {
+        k: v for k, v in plain.items() if k not in wall
+    }
+    assert len(seen) > 1000 and seen == sorted(seen)
+    stopped = run_episode(scenario, replace(options, observer=lambda r, o: r.t_s >= 1.0))
+    assert stopped["duration_s"] == pytest.approx(1.0, abs=0.003)

@@ -57,7 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--exact",
         action="store_true",
         help="run every (candidate, taker) pair as its own full episode instead of sharing "
-        "reference episodes between candidates (same results, ~10x slower; a cross-check)",
+        "reference episodes between candidates (same results, ~15x slower; a cross-check)",
     )
     parser.add_argument(
         "--ray",

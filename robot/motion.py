@@ -220,12 +220,12 @@ class JointTrajectory:
         result = self._otg.update(self._inp, self._out)
         if result not in (ruckig.Result.Working, ruckig.Result.Finished):
             raise TrajectoryError(f"ruckig failed with {result} from {self._sample.q_rad}")
-        self.last_calculation_us = float(self._out.calculation_duration)
-        self._sample = JointSample(
-            _frozen(np.asarray(self._out.new_position)),
-            _frozen(np.asarray(self._out.new_velocity)),
-            _frozen(np.asarray(self._out.new_acceleration)),
-        )
+        out = self._out
+        self.last_calculation_us = float(out.calculation_duration)
+        # One (3, 6) array, read-only, whose rows are the sample (one conversion, not three).
+        rows = np.array((out.new_position, out.new_velocity, out.new_acceleration))
+        rows.setflags(write=False)
+        self._sample = JointSample(rows[0], rows[1], rows[2])
         self._out.pass_to_input(self._inp)
         if result == ruckig.Result.Finished:
             moving = np.any(np.asarray(self._out.new_velocity) != 0.0)

@@ -90,6 +90,8 @@ class _FaultSchedule:
         self.injected: list[dict[str, Any]] = []
 
     def step(self, t_s: float, phase_start: dict[str, float], sim: SimUR5e) -> None:
+        if not self._pending:  # the usual case: skip copying the (empty) list every cycle
+            return
         for fault in list(self._pending):
             start = phase_start.get(fault.phase)
             if start is not None and t_s >= start + fault.at_s - 1e-9:
@@ -127,6 +129,18 @@ class SimWorld:
         self.faults = faults
         self.phase_start: dict[str, float] = {}
         self._touching = False
+        # Own kinematics data for the person's view of the sensor (the controller's model.data
+        # stays its own), and a bound method instead of a new closure every cycle (speed).
+        self._kinematics = model.model.createData()
+        self._q_rad = np.zeros(6)
+        self._rotation = self._rotation_base_sensor
+
+    def _rotation_base_sensor(self) -> np.ndarray:
+        """The sensor's (= flange's) orientation in the base frame (3, 3) at this cycle's q:
+        the same calls as :meth:`UR5eModel.flange_pose`, for one frame instead of all."""
+        model, data = self.model.model, self._kinematics
+        pin.forwardKinematics(model, data, self._q_rad)
+        return pin.updateFramePlacement(model, data, self.model.flange_frame_id).rotation.copy()
 
     def after_cycle(self, record: CycleRecord) -> None:
         """Act for the coming period: start phases, inject faults, apply the person's forces."""
@@ -137,8 +151,8 @@ class SimWorld:
         self.faults.step(t, self.phase_start, sim)
         truth = person.truth(t)
         sim.set_person_holding(truth.holding)
-        q = record.q_rad
-        forces, points = person.step(t, lambda: self.model.flange_pose(q).rotation)
+        self._q_rad = record.q_rad
+        forces, points = person.step(t, self._rotation)
         if forces.shape[0]:
             sim.apply_contact(forces, points)
             self._touching = True

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,7 +24,7 @@ from perception.touch.grab import GrabParams, grab
 from perception.touch.slip import SlipParams, slip
 from perception.touch.tap import TapParams, tap
 from perception.touch.touch import HoldStyle, TouchParams, touch
-from perception.touch.trace import ContactTrace, raised_cosine
+from perception.touch.trace import ContactTrace
 
 GRAVITY_M_S2 = 9.81
 #: Where the person touches the object when the scenario gives no point [m], flange frame:
@@ -37,6 +38,19 @@ LET_GO_S = 0.15
 PULL_RISE_S = 0.15
 #: A grab with no duration and no let_go lasts at most this long [s] (primitive limit).
 MAX_GRAB_S = 60.0
+
+#: No contact: shared read-only (0, 3) arrays (speed: most cycles have no contact).
+_NO_FORCES = np.zeros((0, 3))
+_NO_FORCES.setflags(write=False)
+_POINT_ROW_M = np.asarray(DEFAULT_POINT_M, float)[None, :]
+_POINT_ROW_M.setflags(write=False)
+
+
+def _raised_cosine(x: float) -> float:
+    """:func:`perception.touch.trace.raised_cosine` of one float, the same bits: the clip in
+    Python floats, the cosine still numpy's (numpy's per-call overhead on 0-d arrays is
+    several microseconds a call, and this runs several times a cycle during a grab)."""
+    return float(0.5 * (1.0 - np.cos(np.pi * min(max(x, 0.0), 1.0))))
 
 
 @dataclass
@@ -53,10 +67,10 @@ class _Active:
         i = int(round((t_s - self.start_s) * 500.0))
         if t_s >= self.end_s or i < 0 or i >= self.trace.t_s.shape[0]:
             return None
-        scale = 1.0
         if t_s > self.fade_from_s:
-            scale = 1.0 - float(raised_cosine(np.array((t_s - self.fade_from_s) / LET_GO_S)))
-        return self.trace.forces_n[i] * scale, self.trace.points_m[i]
+            scale = 1.0 - _raised_cosine((t_s - self.fade_from_s) / LET_GO_S)
+            return self.trace.forces_n[i] * scale, self.trace.points_m[i]
+        return self.trace.forces_n[i], self.trace.points_m[i]  # a scale of 1 changes no bit
 
 
 @dataclass
@@ -75,9 +89,11 @@ class _GrabState:
     released_at_s: float | None = None  # let_go
 
 
-@dataclass(frozen=True)
-class PersonTruth:
-    """What the person is doing at one instant (for judging and the ``/truth`` topic)."""
+class PersonTruth(NamedTuple):
+    """What the person is doing at one instant (for judging and the ``/truth`` topic).
+
+    A NamedTuple, not a frozen dataclass: one is built every cycle (~1 us instead of ~6 us).
+    """
 
     grab_active: bool
     holding: bool  # grab active and a take_load or pull has begun in it
@@ -115,10 +131,13 @@ class SimulatedPerson:
         self._left = False
         self._detached = False
         self.history: list[tuple[float, str]] = []  # (t_s, gesture) of every action started
+        #: Kept up to date instead of scanning the queues every cycle (speed).
+        self._next_due_s = math.inf
 
     def phase_started(self, phase: str, t_s: float) -> None:
         """The robot entered ``phase`` (transport or present); only the first start counts."""
         self._phase_start.setdefault(phase, t_s)
+        self._update_next_due()
 
     def object_taken(self) -> None:
         """The gripper let go while the person held the object: they walk away with it."""
@@ -132,12 +151,12 @@ class SimulatedPerson:
         ``rotation_base_sensor()`` gives the sensor's orientation in the base frame (3, 3); it
         is called only when an action starts or a load force acts (it costs a kinematics call).
         """
-        if self._due(t_s):
+        if t_s + 1e-9 >= self._next_due_s:
             self._start_due(t_s, rotation_base_sensor())
+        if self._detached or (self._grab is None and not self._active):
+            return _NO_FORCES, _NO_FORCES  # nothing acts (most cycles)
         forces: list[np.ndarray] = []
         points: list[np.ndarray] = []
-        if self._detached:
-            return np.zeros((0, 3)), np.zeros((0, 3))
         for active in self._active:
             sample = active.sample(t_s)
             if sample is not None:
@@ -146,10 +165,13 @@ class SimulatedPerson:
         load = self._load_force_base(t_s)
         if load is not None:
             forces.append((rotation_base_sensor().T @ load)[None, :])
-            points.append(np.asarray(DEFAULT_POINT_M, float)[None, :])
-        self._active = [a for a in self._active if t_s < a.end_s]
+            points.append(_POINT_ROW_M)
+        if any(t_s >= a.end_s for a in self._active):
+            self._active = [a for a in self._active if t_s < a.end_s]
         if not forces:
-            return np.zeros((0, 3)), np.zeros((0, 3))
+            return _NO_FORCES, _NO_FORCES
+        if len(forces) == 1:  # one contact: its rows as they are (the caller only reads)
+            return forces[0], points[0]
         return np.concatenate(forces), np.concatenate(points)
 
     def truth(self, t_s: float) -> PersonTruth:
@@ -170,13 +192,15 @@ class SimulatedPerson:
         )
 
     # -- internals ---------------------------------------------------------------------------
-    def _due(self, t_s: float) -> bool:
-        """Whether an action of a started phase is due at ``t_s``."""
+    def _update_next_due(self) -> None:
+        """When the next action of a started phase is due [s] (inf: none, or gone)."""
+        self._next_due_s = math.inf
+        if self._left:
+            return
         for phase, queue in self._pending.items():
             start = self._phase_start.get(phase)
-            if start is not None and queue and start + queue[0].at_s <= t_s + 1e-9:
-                return not self._left
-        return False
+            if start is not None and queue:
+                self._next_due_s = min(self._next_due_s, start + queue[0].at_s)
 
     def _start_due(self, t_s: float, rot: np.ndarray) -> None:
         for phase, queue in self._pending.items():
@@ -186,6 +210,7 @@ class SimulatedPerson:
             while queue and not self._left and start + queue[0].at_s <= t_s + 1e-9:
                 action = queue.pop(0)
                 self._start(action, start + action.at_s, rot)
+        self._update_next_due()
 
     def _start(self, action: TakerAction, t0: float, rot: np.ndarray) -> None:
         self.history.append((t0, action.gesture))
@@ -287,13 +312,14 @@ class SimulatedPerson:
         total = np.zeros(3)
         fade = 1.0
         if g.released_at_s is not None and t_s >= g.released_at_s:
-            fade = 1.0 - float(raised_cosine(np.array((t_s - g.released_at_s) / LET_GO_S)))
+            fade = 1.0 - _raised_cosine((t_s - g.released_at_s) / LET_GO_S)
             if fade <= 0.0:
                 return None
         if g.take_start_s is not None and t_s >= g.take_start_s:
-            rise = float(raised_cosine(np.array((t_s - g.take_start_s) / g.take_rise_s)))
+            rise = _raised_cosine((t_s - g.take_start_s) / g.take_rise_s)
             total[2] += g.take_share * self._mass_kg * GRAVITY_M_S2 * rise
         if g.pull_start_s is not None and g.pull_start_s <= t_s < g.pull_end_s:
-            rise = float(raised_cosine(np.array((t_s - g.pull_start_s) / PULL_RISE_S)))
+            rise = _raised_cosine((t_s - g.pull_start_s) / PULL_RISE_S)
             total += g.pull_force_n * rise * g.pull_dir_base
-        return total * fade if np.any(total) else None
+        # any() of the floats: np.any costs ~5 us for three values.
+        return total * fade if any(total.tolist()) else None

@@ -89,6 +89,7 @@ class ArmDynamics:
         self.ddq_rad_s2 = np.zeros(6)
         self.set_model(model.model)
         self._fext: pin.StdVec_Force | None = None
+        self._fext_last = pin.Force.Zero()  # the last body's entry of _fext once made
         #: Without contact, ``aba(rnea(ddq_des))`` is ``ddq_des`` to rounding (the servo uses
         #: the true model), so the pair is skipped then (speed; a test checks it changes
         #: nothing). With contact both always run.
@@ -121,7 +122,8 @@ class ArmDynamics:
             self._fext = pin.StdVec_Force()
             for _ in range(self._model.njoints):
                 self._fext.append(pin.Force.Zero())
-        self._fext[self._model.njoints - 1] = pin.Force(np.asarray(wrench_joint6, dtype=float))
+            self._fext_last = self._fext[self._model.njoints - 1]  # a reference, not a copy
+        self._fext_last.vector = np.asarray(wrench_joint6, dtype=float)
 
     def command(self, q_target_rad: np.ndarray) -> None:
         """Hold ``q_target_rad`` [rad] (6,), clipped to the joint range, as the servo's target."""
@@ -161,8 +163,9 @@ class ArmDynamics:
             y.setflags(write=False)  # its rows are handed out as q_rad / dq_rad_s
             x = y[:4]
             ddq_des = y[4]
-            # One comparison rules out every limit at once (speed: the usual case).
-            if (np.abs(x) > safe).any():
+            # One comparison rules out every limit at once (speed: the usual case);
+            # count_nonzero is a plain C call, ndarray.any() a ~2 us reduction.
+            if np.count_nonzero(np.abs(x) > safe):
                 x = self._clip(x)
                 x.setflags(write=False)
                 u_end = z[4] + (z[5] - z[4]) * ((k + 1) / n)

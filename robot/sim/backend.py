@@ -56,14 +56,14 @@ class SimTruth:
         return self.sensor.current_bias_sensor(self.t_s)
 
 
-def _wrench_about_sensor(forces_n: np.ndarray, points_m: np.ndarray) -> np.ndarray:
+def _wrench_about_sensor(forces_n: list[list[float]], points_m: list[list[float]]) -> np.ndarray:
     """The wrench [N, Nm] (6,) of forces (K, 3) at points (K, 3) about the sensor origin.
 
     Plain floats: a person's few contact points change every cycle of a contact, and numpy's
     per-call overhead (``np.cross`` alone ~80 us in numpy 2) dwarfs the arithmetic.
     """
     fx = fy = fz = tx = ty = tz = 0.0
-    for (px, py, pz), (ax, ay, az) in zip(points_m.tolist(), forces_n.tolist(), strict=True):
+    for (px, py, pz), (ax, ay, az) in zip(points_m, forces_n, strict=True):
         fx += ax
         fy += ay
         fz += az
@@ -113,8 +113,9 @@ class SimUR5e(BackendContext):
             m.inertias[6] = load.to_pin()
             self._sensor_models[attached] = m
         self._sensor_data = {k: m.createData() for k, m in self._sensor_models.items()}
-        # ``data.f`` copies nothing when kept: a live view of rnea's joint wrenches (speed).
-        self._sensor_forces = {k: d.f for k, d in self._sensor_data.items()}
+        # ``data.f[6]`` is a reference into rnea's joint wrenches, not a copy: kept, it reads
+        # each new sample without an indexing call per cycle (speed).
+        self._sensor_forces = {k: d.f[6] for k, d in self._sensor_data.items()}
         self._sensor_now = (
             self._sensor_models[False],
             self._sensor_data[False],
@@ -126,6 +127,7 @@ class SimUR5e(BackendContext):
         self.truth = SimTruth(payload=payload, tool=tool, sensor=self._sensor)
         self._contact = {"object": np.zeros(6), "gripper": np.zeros(6)}
         self._fext_sensor: pin.StdVec_Force | None = None
+        self._fext_sensor_joint6 = pin.Force.Zero()  # a reference into _fext_sensor once made
         self._steps = 0
         self._closed = False
         self._t_s = 0.0
@@ -167,7 +169,8 @@ class SimUR5e(BackendContext):
 
     def sync(self) -> None:
         """Integrate one period (2 ms) and take one sensor sample."""
-        self._check_open()
+        if self._closed:  # _check_open() inline: one call less per cycle
+            raise BackendError("the simulated UR5e is closed")
         self._arm.step()
         self._steps += 1
         self._t_s = self._steps * self.period_s
@@ -191,20 +194,26 @@ class SimUR5e(BackendContext):
         """External forces [N] (K, 3) at points [m] (K, 3), both in the sensor frame, acting on
         the object or the gripper until replaced or cleared. Forces on the object reach the
         arm and sensor only while the object is attached."""
-        forces = np.atleast_2d(np.asarray(forces_sensor_n, dtype=float))
-        points = np.atleast_2d(np.asarray(points_sensor_m, dtype=float))
-        if (
-            forces.ndim != 2
-            or forces.shape[1:] != (3,)
-            or forces.shape != points.shape
-            or not math.isfinite(float(forces.sum()) + float(points.sum()))
-        ):
+        forces = np.asarray(forces_sensor_n, dtype=float)
+        points = np.asarray(points_sensor_m, dtype=float)
+        # np.atleast_2d's reshape without its call overhead (this runs every contact cycle).
+        if forces.ndim < 2:
+            forces = forces.reshape(1, -1)
+        if points.ndim < 2:
+            points = points.reshape(1, -1)
+        if forces.ndim != 2 or forces.shape[1:] != (3,) or forces.shape != points.shape:
+            raise ParameterError(
+                "forces_sensor_n", forces_sensor_n, "need finite (K, 3) forces and points"
+            )
+        forces_list, points_list = forces.tolist(), points.tolist()
+        # NaN and inf survive a sum of the floats (cheaper than numpy's isfinite or sum).
+        if not math.isfinite(sum(map(sum, forces_list)) + sum(map(sum, points_list))):
             raise ParameterError(
                 "forces_sensor_n", forces_sensor_n, "need finite (K, 3) forces and points"
             )
         if on not in self._contact:
             raise ParameterError("on", on, "expected 'object' or 'gripper'")
-        self._contact[on] = _wrench_about_sensor(forces, points)
+        self._contact[on] = _wrench_about_sensor(forces_list, points_list)
         self._update_external()
 
     def clear_contact(self) -> None:
@@ -251,30 +260,32 @@ class SimUR5e(BackendContext):
         self._set_attached(False)
 
     def _update_external(self) -> None:
-        wrench = self._contact["gripper"].copy()
-        if self.truth.object_attached:
-            wrench += self._contact["object"]
+        gripper = self._contact["gripper"]
+        wrench = gripper + self._contact["object"] if self.truth.object_attached else gripper.copy()
         self.truth.contact_wrench_sensor = wrench
-        if not np.any(wrench):
+        if not any(wrench.tolist()):  # np.any costs ~5 us for six values
             self._fext_sensor = None
             self._arm.set_external_wrench_joint6(None)
             return
-        self._arm.set_external_wrench_joint6(self._flange_in_joint6.act(pin.Force(wrench)).vector)
+        # Kept in a name: ``.vector`` is a view into the Force, which must outlive its use.
+        wrench_joint6 = self._flange_in_joint6.act(pin.Force(wrench))
+        self._arm.set_external_wrench_joint6(wrench_joint6.vector)
         if self._fext_sensor is None:
             self._fext_sensor = pin.StdVec_Force()
             for _ in range(7):
                 self._fext_sensor.append(pin.Force.Zero())
-        self._fext_sensor[6] = pin.Force(wrench)  # the sensor model's joint 6 frame is the sensor
+            self._fext_sensor_joint6 = self._fext_sensor[6]  # a reference: written in place
+        self._fext_sensor_joint6.vector = wrench  # the sensor model's joint 6 frame is the sensor
 
     def _measure(self) -> np.ndarray:
         """One raw reading at the current true state; updates the truth's noiseless wrench."""
-        model, data, forces = self._sensor_now
+        model, data, force_joint6 = self._sensor_now
         arm = self._arm
         if self._fext_sensor is None:
             pin.rnea(model, data, arm.q_rad, arm.dq_rad_s, arm.ddq_rad_s2)
         else:
             pin.rnea(model, data, arm.q_rad, arm.dq_rad_s, arm.ddq_rad_s2, self._fext_sensor)
-        true_sensor = forces[6].vector
+        true_sensor = force_joint6.vector
         self.truth.wrench_true_sensor = true_sensor
         reading = self._sensor.sample(true_sensor, self._t_s)
         self.truth.t_s = self._t_s

@@ -129,18 +129,17 @@ class SimWorld:
         self.faults = faults
         self.phase_start: dict[str, float] = {}
         self._touching = False
-        # Own kinematics data for the person's view of the sensor (the controller's model.data
-        # stays its own), and a bound method instead of a new closure every cycle (speed).
-        self._kinematics = model.model.createData()
+        # A bound method made once instead of a new closure every cycle (speed).
         self._q_rad = np.zeros(6)
         self._rotation = self._rotation_base_sensor
 
     def _rotation_base_sensor(self) -> np.ndarray:
-        """The sensor's (= flange's) orientation in the base frame (3, 3) at this cycle's q:
-        the same calls as :meth:`UR5eModel.flange_pose`, for one frame instead of all."""
-        model, data = self.model.model, self._kinematics
-        pin.forwardKinematics(model, data, self._q_rad)
-        return pin.updateFramePlacement(model, data, self.model.flange_frame_id).rotation.copy()
+        """The sensor's (= flange's) orientation in the base frame (3, 3) at this cycle's q.
+
+        Through ``model.flange_pose`` on the model the controller shares, on purpose: the
+        controller's results depend on what this call leaves in ``model.data`` (computing it
+        on separate data changed the tapper episode's joint speeds in the 19th digit)."""
+        return self.model.flange_pose(self._q_rad).rotation
 
     def after_cycle(self, record: CycleRecord) -> None:
         """Act for the coming period: start phases, inject faults, apply the person's forces."""

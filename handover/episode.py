@@ -30,7 +30,7 @@ from behaviors.config import ControllerConfig
 from behaviors.controller import ControllerOutputs, HandoverController
 from handover.clock import LoopClock, SimClock
 from handover.config import SIM_CONFIGS, load_dataclass
-from handover.loop import HandoverLoop, gesture_event_dict, rotation_from_rpy
+from handover.loop import NO_CONTACT_N, HandoverLoop, gesture_event_dict, rotation_from_rpy
 from handover.record.cycle import CycleRecord
 from handover.world.outcome import judge_outcome
 from handover.world.person import SimulatedPerson
@@ -192,7 +192,8 @@ def drive(
         backend.sync()
         clock.wait()
     loop.compensator.rezero()
-    loop.detector.reset()  # it saw the un-zeroed bias: start it on the zeroed signal
+    # It saw the un-zeroed bias: start it on the zeroed signal, from zero contact.
+    loop.detector.reset(baseline_n=NO_CONTACT_N)
     tail = -1
     overrun = False
     overruns_before = clock.overruns

@@ -37,11 +37,17 @@ GRAVITY_M_S2 = 9.81
 #: Time constant of the held-mass estimate [s]: 20 ms keeps its noise near 10 g (0.15 N per
 #: sample) while adding little to the release latency (the gate reads it every cycle).
 HELD_MASS_TAU_S = 0.02
+#: The compensated contact force at rest once the bias and the load are modelled [N].
+NO_CONTACT_N = (0.0, 0.0, 0.0)
 _IDENTITY3 = np.eye(3)
 _IDENTITY3.setflags(write=False)
-#: Controller states in which a person is expected to touch the object: no drift tracking.
-_HANDLING_STATES = frozenset(
-    {"engaged", "grab_lapsed", "slipping", "releasing", "verify", "regrasp"}
+#: Controller states without bias drift tracking: a person is expected to touch the object,
+#: or (acquire) the object's weight is on the sensor before the load model includes it. The
+#: tracker would fold part of that weight into the bias (5 % of a 2 kg object over the
+#: acquire's 0.4 s), the mass learned at acquire would be that much low, and the missing
+#: weight would show as a lasting "contact" all through transport.
+_NO_DRIFT_STATES = frozenset(
+    {"acquire", "engaged", "grab_lapsed", "slipping", "releasing", "verify", "regrasp"}
 )
 
 
@@ -165,7 +171,7 @@ class HandoverLoop:
         try:
             ddq = self.accel.update(state.dq_rad_s)
             if math.isfinite(sum(raw.tolist())):  # False for any NaN or inf
-                free = not self.detector.in_contact and self._state not in _HANDLING_STATES
+                free = not self.detector.in_contact and self._state not in _NO_DRIFT_STATES
                 contact = self.compensator.update(
                     state.q_rad, state.dq_rad_s, ddq, raw, contact_free=free
                 )
@@ -281,7 +287,7 @@ class HandoverLoop:
             load = self.tool.combined(object_inertia(mass, self.grasp.com_m))
             self.compensator.set_load(load)
             self.held.set_load_mass(load.mass_kg)
-            self.detector.reset()
+            self.detector.reset(baseline_n=NO_CONTACT_N)  # the new model: zero contact at rest
         elif outputs.load_changed == "gripper_only":
             self.compensator.set_load(self.tool)
             self.held.set_load_mass(self.tool.mass_kg)

@@ -158,8 +158,21 @@ class GestureDetector:
 
     # -- state ---------------------------------------------------------------------------------
 
-    def reset(self) -> None:
-        """Forget the signal and any gesture in progress (no events are emitted)."""
+    def reset(self, baseline_n: tuple[float, float, float] | None = None) -> None:
+        """Forget the signal and any gesture in progress (no events are emitted).
+
+        ``baseline_n``: the no-contact force [N] (sensor frame) the signal starts from, when
+        the caller knows it, e.g. ``(0, 0, 0)`` for a compensation just re-zeroed or given a
+        new load; the first window is padded with it. None: take the first sample as the
+        baseline (a recording whose offset is unknown). One noisy first sample as the baseline
+        is a step of that sample's noise against every later sample, which the network can
+        take for a grab (its finger forces cancel to a small net step).
+        """
+        self._start_n = None if baseline_n is None else [float(v) for v in baseline_n]
+        if self._start_n is not None and (
+            len(self._start_n) != 3 or not all(math.isfinite(v) for v in self._start_n)
+        ):
+            raise DetectorInputError(f"baseline_n must be 3 finite forces, got {baseline_n}")
         self._n = 0
         self._idx = 0
         self._t_last = -math.inf
@@ -226,11 +239,14 @@ class GestureDetector:
         if self._c == 6:
             self._torque = values[3:]
         if self._n == 0:
-            # Pad the first window with the first sample: no step at the window's start.
-            self._buf[:] = values
-            self._lp = [fx, fy, fz]
-            self._base = [fx, fy, fz]
-            self._base_torque = list(self._torque)
+            # Pad the first window with the baseline (the first sample unless the caller gave
+            # one): no step at the window's start.
+            start = self._start_n if self._start_n is not None else [fx, fy, fz]
+            start_torque = [0.0, 0.0, 0.0] if self._start_n is not None else list(self._torque)
+            self._buf[:] = start + start_torque if self._c == 6 else start
+            self._lp = list(start)
+            self._base = list(start)
+            self._base_torque = start_torque
         self._n += 1
         # One row per sample; the window is put in order when it is classified (every hop).
         self._buf[self._idx] = values

@@ -216,3 +216,26 @@ def test_the_shipped_model_gives_one_gesture_for_a_simulated_touch() -> None:
     assert len(revisions) % 2 == 0
     for off, on in zip(revisions[::2], revisions[1::2], strict=True):
         assert (off.kind, on.kind) == ("offset", "onset") and off.t_s == on.t_s
+
+
+def test_a_known_zero_baseline_keeps_one_noisy_first_sample_from_looking_like_a_grab() -> None:
+    """The loop resets the detector when the compensation gets a new load: the contact is then
+    zero-mean noise. Taking its first sample (here a 0.68 N outlier, 4.5 noise std) as the
+    baseline made every later sample a step against it, which the network read as a grab;
+    given the known zero baseline, the same signal gives no event."""
+    torch.set_num_threads(1)
+    detector = GestureDetector.default()
+    for seed in range(3):
+        f = np.random.default_rng(seed).normal(0.0, 0.15, (1000, 3))
+        f[0] = (0.37, 0.50, -0.25)
+        detector.reset()
+        assert run(detector, f) != []  # the first sample as the baseline: a false contact
+        detector.reset(baseline_n=(0.0, 0.0, 0.0))
+        assert run(detector, f) == []
+    detector.reset(baseline_n=(1.0, -2.0, 0.5))
+    detector.push(0.0, np.array([0.1, 0.2, 0.3]))
+    window = detector.window_sensor_n()  # padded with the baseline, the sample last
+    np.testing.assert_array_equal(window[:-1], np.tile([1.0, -2.0, 0.5], (len(window) - 1, 1)))
+    np.testing.assert_allclose(window[-1], [0.1, 0.2, 0.3], rtol=1e-6)
+    with pytest.raises(DetectorInputError, match="baseline_n"):
+        detector.reset(baseline_n=(0.0, math.nan, 0.0))

@@ -102,6 +102,11 @@ class PersonTruth(NamedTuple):
     left: bool  # no_show: gone
 
 
+#: The truth while no action acts and no grab was ever made (shared: it is immutable).
+_IDLE = PersonTruth(grab_active=False, holding=False, take_start_s=None, actions=(), left=False)
+_LEFT = _IDLE._replace(left=True)
+
+
 class SimulatedPerson:
     """Turns a :class:`TakerSpec` timeline into contact forces on the object, cycle by cycle.
 
@@ -175,7 +180,10 @@ class SimulatedPerson:
         return np.concatenate(forces), np.concatenate(points)
 
     def truth(self, t_s: float) -> PersonTruth:
+        """What the person does at ``t_s`` [s]."""
         g = self._grab
+        if g is None and not self._active:  # nothing going on (most cycles): no tuple to build
+            return _LEFT if self._left else _IDLE
         active_grab = g is not None and (g.released_at_s is None or t_s < g.released_at_s)
         holding = bool(active_grab and g is not None and g.load_started_s is not None)
         names = tuple(a.action.gesture for a in self._active if a.start_s <= t_s < a.end_s)

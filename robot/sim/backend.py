@@ -128,6 +128,7 @@ class SimUR5e(BackendContext):
         self._contact = {"object": np.zeros(6), "gripper": np.zeros(6)}
         self._fext_sensor: pin.StdVec_Force | None = None
         self._fext_sensor_joint6 = pin.Force.Zero()  # a reference into _fext_sensor once made
+        self._wrench_sensor_force = pin.Force.Zero()  # the contact wrench, rewritten in place
         self._steps = 0
         self._closed = False
         self._t_s = 0.0
@@ -267,8 +268,10 @@ class SimUR5e(BackendContext):
             self._fext_sensor = None
             self._arm.set_external_wrench_joint6(None)
             return
-        # Kept in a name: ``.vector`` is a view into the Force, which must outlive its use.
-        wrench_joint6 = self._flange_in_joint6.act(pin.Force(wrench))
+        # Written into a kept Force (building one from an array costs ~2 us); the result is
+        # kept in a name: ``.vector`` is a view into the Force, which must outlive its use.
+        self._wrench_sensor_force.vector = wrench
+        wrench_joint6 = self._flange_in_joint6.act(self._wrench_sensor_force)
         self._arm.set_external_wrench_joint6(wrench_joint6.vector)
         if self._fext_sensor is None:
             self._fext_sensor = pin.StdVec_Force()

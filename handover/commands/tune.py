@@ -13,6 +13,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 NAME = "tune"
 HELP = "tune the release thresholds over a population of simulated takers"
@@ -44,8 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="FILE",
-        help="candidate values TOML (keys min_load_share, min_pull_n, dwell_s, grace_s: "
-        "arrays); default: the built-in 2x2x2x2 grid",
+        help="candidate values TOML (keys min_load_share, min_pull_n, dwell_s, grace_s, "
+        "min_lift_n: "
+        "arrays); default: the built-in 2x2x2x2x2 grid (32 candidates)",
     )
     parser.add_argument(
         "--json", action="store_true", help="print the results as one JSON object on stdout"
@@ -81,7 +83,6 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers must be >= 1 (got {args.workers})")
 
-    from handover.config import load_dataclass
     from handover.episode import load_controller_config
     from handover.tune.artifacts import config_toml, plot_pareto, write_failures
     from handover.tune.population import load_population
@@ -101,8 +102,8 @@ def run(args: argparse.Namespace) -> int:
     )
 
     population = load_population(args.population)
-    grid = load_dataclass(SearchGrid, args.grid) if args.grid else SearchGrid()
     base = load_controller_config(None)
+    grid = load_grid(args.grid, base) if args.grid else SearchGrid()
     candidates = tuple(grid.candidates())
     job = SweepJob(population, base, candidates, args.episodes, args.seed, exact=args.exact)
     out_dir: Path = args.out or Path("runs") / f"tune-{args.seed}"
@@ -167,3 +168,23 @@ def run(args: argparse.Namespace) -> int:
 
 def _ms(value_s: float | None) -> str:
     return "-" if value_s is None else f"{value_s * 1000:.0f} ms"
+
+
+def load_grid(path: Path, base: Any) -> Any:
+    """The candidate grid of a ``--grid`` file; a dimension the file leaves out keeps the
+    shipped controller's single value (a four-key file from before ``min_lift_n`` was tuned
+    means the same candidates as it did then)."""
+    import dataclasses
+    import tomllib
+
+    from handover.config import load_dataclass
+    from handover.tune.sweep import GRID_FIELDS, SearchGrid, Thresholds
+
+    grid = load_dataclass(SearchGrid, path)
+    try:
+        given = set(tomllib.loads(path.read_text()))
+    except (OSError, tomllib.TOMLDecodeError):
+        given = set(GRID_FIELDS)  # load_dataclass has read it; keep what it made
+    shipped = Thresholds.of(base)
+    missing = {name: (getattr(shipped, name),) for name in GRID_FIELDS if name not in given}
+    return dataclasses.replace(grid, **missing)

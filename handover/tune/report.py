@@ -169,16 +169,17 @@ def report_markdown(
         "Rates are shares of all episodes. Pareto: no other candidate is at least as good on "
         "unsafe releases, kept and p95 latency and better on one. See `pareto.png`.",
         "",
-        "| # | share | pull [N] | dwell [ms] | grace [ms] | drop | false release | kept "
-        "| latency p50 / p95 [ms] | tug p50 [ms] | failures | Pareto |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| # | share | pull [N] | dwell [ms] | grace [ms] | lift [N] | drop | false release "
+        "| kept | latency p50 / p95 [ms] | tug p50 [ms] | failures | Pareto |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for i, m in enumerate(metrics):
         t = m.thresholds
         mark = "recommended" if i == chosen else ("yes" if i in front else "")
         lines.append(
             f"| c{i:02d} | {t.min_load_share:g} | {t.min_pull_n:g} | {t.dwell_s * 1000:g} "
-            f"| {t.grace_s * 1000:g} | {_pct(m.drop_rate)} | {_pct(m.false_release_rate)} "
+            f"| {t.grace_s * 1000:g} | {t.min_lift_n:g} | {_pct(m.drop_rate)} "
+            f"| {_pct(m.false_release_rate)} "
             f"| {_pct(m.kept_rate)} | {_ms(m.latency_p50_s, unit=False)} / "
             f"{_ms(m.latency_p95_s, unit=False)} | {_ms(m.tug_p50_s, unit=False)} "
             f"| {m.failures} | {mark} |"

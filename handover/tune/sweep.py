@@ -1,10 +1,11 @@
 """The sweep: every candidate release-gate setting against the same sampled people.
 
-A candidate is one setting of (min_load_share, min_pull_n, dwell_s, grace_s) applied to the
-base controller configuration with ``dataclasses.replace``; the default candidates are the
-full grid of :class:`SearchGrid`. The person is sampled from the population by (seed, index);
-each (candidate, person) pair's result is what :func:`handover.episode.run_episode` (no files)
-says of that episode, and only a compact :class:`EpisodeResult` travels back.
+A candidate is one setting of (min_load_share, min_pull_n, dwell_s, grace_s, min_lift_n)
+applied to the base controller configuration with ``dataclasses.replace``; the default
+candidates are the full grid of :class:`SearchGrid`. The person is sampled from the
+population by (seed, index); each (candidate, person) pair's result is what
+:func:`handover.episode.run_episode` (no files) says of that episode, and only a compact
+:class:`EpisodeResult` travels back.
 
 By default one work unit is one person: :func:`handover.tune.shared.run_person` serves every
 candidate from shared reference episodes (one per grace value at most) and runs a full
@@ -40,10 +41,11 @@ class Thresholds:
     min_pull_n: float  # [N] horizontal pull away from the robot
     dwell_s: float  # [s] how long the condition must hold
     grace_s: float  # [s] after a grab offset: no new contact within it = let go
+    min_lift_n: float = 1.0  # [N] the carried share must also weigh this much (light objects)
 
     def __post_init__(self) -> None:
         # Same ranges as the controller's own checks (raises ParameterError naming the field).
-        GateThresholds(self.min_load_share, self.min_pull_n, self.dwell_s)
+        GateThresholds(self.min_load_share, self.min_pull_n, self.dwell_s, self.min_lift_n)
         GestureTiming(self.grace_s)
 
     def apply(self, config: ControllerConfig) -> ControllerConfig:
@@ -53,39 +55,48 @@ class Thresholds:
             min_load_share=self.min_load_share,
             min_pull_n=self.min_pull_n,
             dwell_s=self.dwell_s,
+            min_lift_n=self.min_lift_n,
         )
         return replace(config, gate=gate, gestures=replace(config.gestures, grace_s=self.grace_s))
 
     def as_dict(self) -> dict[str, float]:
-        """The four values by name (the JSON ``thresholds`` object)."""
+        """The five values by name (the JSON ``thresholds`` object)."""
         return {k: float(v) for k, v in asdict(self).items()}
 
     def label(self) -> str:
-        """A short readable name, e.g. ``share 0.30 | pull 3.0 N | dwell 60 ms | grace 200 ms``."""
+        """A short readable name, e.g.
+        ``share 0.30 | pull 3.0 N | dwell 60 ms | grace 200 ms | lift 1.0 N``."""
         return (
             f"share {self.min_load_share:.2f} | pull {self.min_pull_n:.1f} N | "
-            f"dwell {self.dwell_s * 1000:.0f} ms | grace {self.grace_s * 1000:.0f} ms"
+            f"dwell {self.dwell_s * 1000:.0f} ms | grace {self.grace_s * 1000:.0f} ms | "
+            f"lift {self.min_lift_n:.1f} N"
         )
 
     @classmethod
     def of(cls, config: ControllerConfig) -> Thresholds:
         """The thresholds a configuration uses."""
         g = config.gate
-        return cls(g.min_load_share, g.min_pull_n, g.dwell_s, config.gestures.grace_s)
+        return cls(g.min_load_share, g.min_pull_n, g.dwell_s, config.gestures.grace_s, g.min_lift_n)
+
+
+#: The grid's dimensions, in the candidates' order.
+GRID_FIELDS = ("min_load_share", "min_pull_n", "dwell_s", "grace_s", "min_lift_n")
 
 
 @dataclass(frozen=True)
 class SearchGrid:
-    """The candidates: every combination of these values (2 x 2 x 2 x 2 = 16 by default,
-    around the shipped 0.3 / 3 N / 60 ms / 200 ms)."""
+    """The candidates: every combination of these values (2 x 2 x 2 x 2 x 2 = 32 by default,
+    around the shipped 0.25 / 3 N / 50 ms / 200 ms / 1 N). ``min_lift_n`` is there for light
+    objects: a 0.1 kg object carried whole weighs 0.98 N, below the shipped 1 N."""
 
     min_load_share: tuple[float, ...] = (0.2, 0.4)
     min_pull_n: tuple[float, ...] = (2.0, 4.0)
     dwell_s: tuple[float, ...] = (0.03, 0.08)
     grace_s: tuple[float, ...] = (0.15, 0.3)
+    min_lift_n: tuple[float, ...] = (0.5, 1.0)
 
     def __post_init__(self) -> None:
-        for name in ("min_load_share", "min_pull_n", "dwell_s", "grace_s"):
+        for name in GRID_FIELDS:
             values = getattr(self, name)
             if not values:
                 raise FieldError(name, values, "expected at least one value")
@@ -94,12 +105,10 @@ class SearchGrid:
         self.candidates()  # every value within the controller's ranges
 
     def candidates(self) -> list[Thresholds]:
-        """The grid's candidates, in a fixed order (share, pull, dwell, grace)."""
+        """The grid's candidates, in a fixed order (share, pull, dwell, grace, lift)."""
         return [
             Thresholds(*combo)
-            for combo in itertools.product(
-                self.min_load_share, self.min_pull_n, self.dwell_s, self.grace_s
-            )
+            for combo in itertools.product(*(getattr(self, name) for name in GRID_FIELDS))
         ]
 
 

@@ -12,10 +12,11 @@ import pytest
 
 from behaviors.config import ControllerConfig
 from handover.cli import main
+from handover.commands.tune import load_grid
 from handover.config import load_dataclass
 from handover.episode import load_controller_config
 from handover.tune.population import load_population
-from handover.tune.sweep import EpisodeResult, SearchGrid, SweepJob, run_local
+from handover.tune.sweep import EpisodeResult, SweepJob, run_local
 
 #: Cooperative people only: they grab soon and take 60-90 % of the weight.
 TINY_POPULATION = """
@@ -69,7 +70,7 @@ def tuned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict, str]:
 
 
 def _one_worker_results(root: Path) -> list[EpisodeResult]:
-    grid = load_dataclass(SearchGrid, root / "grid.toml")
+    grid = load_grid(root / "grid.toml", load_controller_config(None))
     job = SweepJob(
         load_population(root / "tiny.toml"),
         load_controller_config(None),
@@ -107,7 +108,7 @@ def test_one_and_two_workers_give_identical_results(tuned: tuple[Path, dict, str
     results = _one_worker_results(root)
     from handover.tune.report import candidate_metrics
 
-    candidates = load_dataclass(SearchGrid, root / "grid.toml").candidates()
+    candidates = load_grid(root / "grid.toml", load_controller_config(None)).candidates()
     one = [
         candidate_metrics(t, [r for r in results if r.candidate == c]).as_json()
         for c, t in enumerate(candidates)
@@ -149,3 +150,17 @@ def test_exact_mode_gives_the_same_sweep(tuned: tuple[Path, dict, str]) -> None:
     fast = sorted(p.relative_to(root / "out") for p in (root / "out" / "failures").rglob("*"))
     exact = sorted(p.relative_to(root / "exact") for p in (root / "exact" / "failures").rglob("*"))
     assert fast == exact
+
+
+def test_a_grid_file_without_a_dimension_keeps_the_shipped_value(tmp_path: Path) -> None:
+    base = load_controller_config(None)
+    (tmp_path / "grid.toml").write_text(GRID)  # four keys: no min_lift_n
+    grid = load_grid(tmp_path / "grid.toml", base)
+    assert grid.min_lift_n == (base.gate.min_lift_n,) and grid.dwell_s == (0.06, 2.5)
+    (tmp_path / "lift.toml").write_text(GRID + "min_lift_n = [0.5, 0.8]\n")
+    assert [c.min_lift_n for c in load_grid(tmp_path / "lift.toml", base).candidates()] == [
+        0.5,
+        0.8,
+        0.5,
+        0.8,
+    ]

@@ -4,10 +4,12 @@ file that loads back to the same Scenario."""
 from __future__ import annotations
 
 import importlib.util
+import math
 from pathlib import Path
 
 import pytest
 
+from behaviors.config import ControllerConfig
 from handover.cli import main
 from handover.config import SIM_CONFIGS
 from handover.errors import ConfigError
@@ -19,7 +21,7 @@ from handover.tune.population import (
     scenario_toml,
 )
 from handover.tune.report import CandidateMetrics, candidate_metrics, pareto_front, recommend
-from handover.tune.sweep import EpisodeResult, SearchGrid, Thresholds
+from handover.tune.sweep import GRID_FIELDS, EpisodeResult, SearchGrid, Thresholds
 from handover.world.scenario import load_scenario
 
 POPULATION = load_population()
@@ -111,8 +113,10 @@ def test_ray_missing_is_one_clear_line(tmp_path: Path, capsys: pytest.CaptureFix
 def test_default_grid_and_shipped_population_load() -> None:
     grid = SearchGrid()
     candidates = grid.candidates()
-    sizes = [len(grid.min_load_share), len(grid.min_pull_n), len(grid.dwell_s), len(grid.grace_s)]
-    assert len(candidates) == len(set(candidates)) == sizes[0] * sizes[1] * sizes[2] * sizes[3]
+    sizes = [len(getattr(grid, name)) for name in GRID_FIELDS]
+    assert len(candidates) == len(set(candidates)) == math.prod(sizes) == 32
+    assert {c.min_lift_n for c in candidates} == set(grid.min_lift_n)
+    assert all(c.apply(ControllerConfig()).gate.min_lift_n == c.min_lift_n for c in candidates)
     assert load_population(SIM_CONFIGS / "takers.toml") == POPULATION
 
 

@@ -13,7 +13,7 @@ import torch
 from behaviors.config import ControllerConfig, GateThresholds, SafetyLimits
 from behaviors.controller import GRAVITY_M_S2, ControllerOutputs
 from behaviors.release_gate import gate_condition
-from handover.config import load_dataclass
+from handover.commands.tune import load_grid
 from handover.episode import EpisodeOptions, load_controller_config, run_episode
 from handover.record.cycle import CycleRecord
 from handover.tune.population import load_population, sample_scenario
@@ -25,7 +25,7 @@ from handover.tune.shared import (
     opening_delay_s,
     reference_config,
 )
-from handover.tune.sweep import SearchGrid, SweepJob, run_task, run_unit
+from handover.tune.sweep import SweepJob, run_task, run_unit
 from robot.backend import GripperState
 from robot.sim.gripper import Gripper
 from robot.sim.params import GripperParams
@@ -79,7 +79,7 @@ def job(tmp_path_factory: pytest.TempPathFactory) -> SweepJob:
     root = tmp_path_factory.mktemp("shared")
     (root / "lapses.toml").write_text(POPULATION)
     (root / "grid.toml").write_text(GRID)
-    candidates = tuple(load_dataclass(SearchGrid, root / "grid.toml").candidates())
+    candidates = tuple(load_grid(root / "grid.toml", load_controller_config(None)).candidates())
     population = load_population(root / "lapses.toml")
     return SweepJob(population, load_controller_config(None), candidates, PEOPLE, SEED)
 

@@ -6,7 +6,9 @@ Cases, each the median of ``RUNS`` runs of ``STEPS`` 2 ms periods (one ``sync()`
 - rest: holding a 1 kg object at the home pose;
 - motion: a Ruckig joint trajectory, ``command_joints()`` every period (Ruckig included);
 - replay: the same targets computed beforehand (the sim alone, commanded every period);
-- contact: at rest with an external force on the object (``aba`` with ``fext``).
+- contact: at rest with an external force on the object (``aba`` with ``fext``);
+- touched: at rest with a person's three contact points whose forces change every period
+  (``apply_contact()`` every period, as the simulated person calls it during a grab).
 
 Printed per case: microseconds per period, real-time factor by wall clock and by this
 process's CPU time (the machine is shared: CPU time is what others cannot steal), and
@@ -95,6 +97,19 @@ def _contact(sim: SimUR5e) -> Callable[[], None]:
     return _rest(sim)
 
 
+def _touched(sim: SimUR5e) -> Callable[[], None]:
+    forces = 2.0 * np.random.default_rng(3).standard_normal((STEPS, 3, 3))
+    points = np.array([[0.0, 0.03, 0.16], [0.0, -0.03, 0.16], [0.0, 0.0, 0.16]])
+
+    def loop() -> None:
+        for f in forces:
+            sim.apply_contact(f, points)
+            sim.sync()
+            sim.read()
+
+    return loop
+
+
 def _yardsticks() -> Callable[[], tuple[float, float]]:
     """A probe of the machine's current speed: us of one 6-element numpy addition and of one
     ``pin.aba`` call on the UR5e (both fixed work, so they show how busy the machine is)."""
@@ -133,7 +148,13 @@ def main() -> None:
         f"{'case':<10}{'us/step':>10}{'RTF wall':>10}{'RTF cpu':>10}"
         f"{'numpy add us':>14}{'pin.aba us':>12}"
     )
-    cases = (("rest", _rest), ("motion", _motion), ("replay", _replay), ("contact", _contact))
+    cases = (
+        ("rest", _rest),
+        ("motion", _motion),
+        ("replay", _replay),
+        ("contact", _contact),
+        ("touched", _touched),
+    )
     for name, make in cases:
         wall_us, cpu_us, add_us, aba_us = _measure(make(_holding(1)))
         print(
@@ -145,8 +166,12 @@ def main() -> None:
         "arm step (rnea + aba + servo)": sim._arm.step,
         "sensor sample (rnea + errors)": sim._measure,
         "read() -> RobotState": lambda: (setattr(sim, "_state", None), sim.read()),
+        "command_joints()": lambda: sim.command_joints(HOME_RAD),
+        "apply_contact() (3 points)": lambda: sim.apply_contact(forces, points),
     }
-    print("split of one rest period (median of 5 x 2000 calls):")
+    forces = np.array([[1.0, 2.0, 3.0], [0.5, -1.0, 2.0], [0.0, 0.0, 4.0]])
+    points = np.array([[0.0, 0.03, 0.16], [0.0, -0.03, 0.16], [0.0, 0.0, 0.16]])
+    print("split of one period (median of 5 x 2000 calls):")
     for label, fn in parts.items():
         us = statistics.median(timeit.repeat(fn, number=2000, repeat=5)) / 2000 * 1e6
         print(f"  {label:<32}{us:>8.1f} us")

@@ -83,6 +83,7 @@ class ArmDynamics:
         self._z = np.vstack([self._x, q0, q0, np.zeros(6)])
         self._clip_buffer = np.zeros(6)
         self._target_moved = False
+        self._last_z_bytes = b""  # z at the start of the last step without contact
         self._ddq_des = self._row @ self._x + self._w2 * q0
         self.q_rad = self._x[2]
         self.dq_rad_s = self._x[3]
@@ -147,10 +148,23 @@ class ArmDynamics:
         true acceleration at the new state."""
         model, data, fext = self._model, self._data, self._fext
         z, safe = self._z, self._safe
+        full = fext is not None or not self.skip_free_dynamics
+        if not full:
+            # Without contact a step is a function of z alone. Holding still, the servo sits
+            # at an exact fixed point (about half the cycles of an episode): the same z as
+            # last step gives the same bits, so the last state stands (speed).
+            z_bytes = z.tobytes()
+            if z_bytes == self._last_z_bytes:
+                if self._target_moved:
+                    z[4] = z[5]
+                    self._target_moved = False
+                return
+            self._last_z_bytes = z_bytes
+        else:
+            self._last_z_bytes = b""
         ddq_des = self._ddq_des
         q, dq = self.q_rad, self.dq_rad_s  # views of the state's rows 2 and 3
         x = self._x
-        full = fext is not None or not self.skip_free_dynamics
         n = self.params.substeps
         for k, m in enumerate(self._step_matrices):
             if fext is not None:

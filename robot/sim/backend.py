@@ -130,6 +130,8 @@ class SimUR5e(BackendContext):
         self._fext_sensor_joint6 = pin.Force.Zero()  # a reference into _fext_sensor once made
         self._wrench_sensor_force = pin.Force.Zero()  # the contact wrench, rewritten in place
         self._steps = 0
+        #: (data, q, dq, ddq) of the last rnea without contact, by identity.
+        self._rnea_inputs: tuple[pin.Data, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._closed = False
         self._t_s = 0.0
         self._reading = self._measure()
@@ -284,10 +286,21 @@ class SimUR5e(BackendContext):
         """One raw reading at the current true state; updates the truth's noiseless wrench."""
         model, data, force_joint6 = self._sensor_now
         arm = self._arm
-        if self._fext_sensor is None:
-            pin.rnea(model, data, arm.q_rad, arm.dq_rad_s, arm.ddq_rad_s2)
-        else:
-            pin.rnea(model, data, arm.q_rad, arm.dq_rad_s, arm.ddq_rad_s2, self._fext_sensor)
+        q, dq, ddq = arm.q_rad, arm.dq_rad_s, arm.ddq_rad_s2
+        if self._fext_sensor is not None:
+            pin.rnea(model, data, q, dq, ddq, self._fext_sensor)
+            self._rnea_inputs = None
+        elif (
+            self._rnea_inputs is None
+            or data is not self._rnea_inputs[0]
+            or q is not self._rnea_inputs[1]
+            or dq is not self._rnea_inputs[2]
+            or ddq is not self._rnea_inputs[3]
+        ):
+            pin.rnea(model, data, q, dq, ddq)
+            # The arm hands out the same (read-only) arrays while it holds still at a fixed
+            # point: then data.f already holds this wrench (speed; data is only ours).
+            self._rnea_inputs = (data, q, dq, ddq)
         true_sensor = force_joint6.vector
         self.truth.wrench_true_sensor = true_sensor
         reading = self._sensor.sample(true_sensor, self._t_s)

@@ -281,3 +281,28 @@ def test_a_contact_deflects_the_servo_by_forward_dynamics() -> None:
     one_call = pin.aba(arm._model_free, arm._data_free, q, zeros, zeros, fext)
     assert np.allclose(one_call, full, atol=1e-9, rtol=0)
     assert np.linalg.norm(one_call) > 1e-3  # the contact does deflect the arm
+
+
+def test_holding_still_the_shortcut_step_gives_the_computed_bits() -> None:
+    # Holding still, the servo reaches an exact fixed point and the arm then skips the step
+    # (same z, same bits) and the sensor skips rnea: both must equal computing them afresh.
+    import pinocchio as pin
+
+    sim = _sim(SimParams())
+    for _ in range(3000):
+        sim.command_joints(Q_HOME)
+        sim.sync()
+    arm = sim._arm
+    sim.command_joints(Q_HOME)
+    z = arm._z.copy()
+    assert z.tobytes() == arm._last_z_bytes  # the shortcut is taken on this step
+    y = arm._step_matrices[0].dot(z)
+    q_before = arm.q_rad
+    sim.sync()
+    assert arm.q_rad is q_before
+    assert np.array_equal(arm.q_rad, y[2]) and np.array_equal(arm.dq_rad_s, y[3])
+    assert np.array_equal(arm.ddq_rad_s2, y[4])
+    model, data, force_joint6 = sim._sensor_now
+    fresh = model.createData()
+    pin.rnea(model, fresh, arm.q_rad, arm.dq_rad_s, arm.ddq_rad_s2)
+    assert np.array_equal(sim.truth.wrench_true_sensor, fresh.f[6].vector)

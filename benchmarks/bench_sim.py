@@ -13,8 +13,12 @@ Cases, each the median of ``RUNS`` runs of ``STEPS`` 2 ms periods (one ``sync()`
 Printed per case: microseconds per period, real-time factor by wall clock and by this
 process's CPU time (the machine is shared: CPU time is what others cannot steal), and
 the cost of one 6-element numpy addition and of one ``pin.aba`` call measured alongside
-(fixed work: they tell a slow simulator from a busy machine). Then the split of one rest
-period between arm, sensor and read().
+(fixed work: they tell a slow simulator from a busy machine). Then the split of one period
+between arm, sensor, read(), command_joints() and apply_contact().
+
+- rest: holding still, the servo sits at an exact fixed point, so the arm's step and the
+  sensor's ``rnea`` are skipped (same bits): this case shows that shortcut, replay the
+  moving arm.
 
 Run: ``.venv/bin/python benchmarks/bench_sim.py``
 """
@@ -163,8 +167,10 @@ def main() -> None:
         )
     sim = _holding(2)
     parts = {
-        "arm step (rnea + aba + servo)": sim._arm.step,
-        "sensor sample (rnea + errors)": sim._measure,
+        # Holding still the arm sits at an exact fixed point: its step and the sensor's rnea
+        # are skipped (the replay and motion cases show the moving arm's cost).
+        "arm step, holding still": sim._arm.step,
+        "sensor sample, holding still": sim._measure,
         "read() -> RobotState": lambda: (setattr(sim, "_state", None), sim.read()),
         "command_joints()": lambda: sim.command_joints(HOME_RAD),
         "apply_contact() (3 points)": lambda: sim.apply_contact(forces, points),

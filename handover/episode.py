@@ -471,10 +471,11 @@ def make_out_dir(out_dir: Path | None, name: str) -> Path:
     return out
 
 
-def open_recorder(out_dir: Path | None) -> Any:
-    """An episode recorder writing ``out_dir/episode.mcap``, or None without a folder."""
+def open_recorder(out_dir: Path | None, start_method: str | None = None) -> Any:
+    """An episode recorder writing ``out_dir/episode.mcap``, or None without a folder.
+    ``start_method``: how its writer process starts (see ``EpisodeRecorder``)."""
     if out_dir is None:
         return None
     from handover.record.mcap_log import EpisodeRecorder
 
-    return EpisodeRecorder(out_dir / "episode.mcap")
+    return EpisodeRecorder(out_dir / "episode.mcap", start_method=start_method)

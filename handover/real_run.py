@@ -101,7 +101,8 @@ def run_real(args: argparse.Namespace) -> int:
             home_position_m=(home[0], home[1], home[2]),
         )
         tracker = EpisodeTracker()
-        recorder = open_recorder(out_dir)
+        # Spawned, not forked: a forked writer would inherit the RTDE sockets and threads.
+        recorder = open_recorder(out_dir, start_method="spawn")
         progress = Progress(None if args.json else sys.stderr, f"ur {args.robot_ip}")
         wall_start = time.perf_counter()
         try:

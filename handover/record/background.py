@@ -101,6 +101,7 @@ def _serve(conn: Connection, parent_end: Connection | None, path: str, fast_appe
     reply: tuple[str, str | None] = ("ok", None)
     try:
         with EpisodeRecorder(path, fast_append=fast_append, background=False) as recorder:
+            conn.send(("ready", None))
             while True:
                 try:
                     kind, payload = conn.recv()
@@ -122,18 +123,31 @@ def _serve(conn: Connection, parent_end: Connection | None, path: str, fast_appe
     conn.close()
 
 
-def _context() -> Any:
-    """fork where the platform has it (no re-import: the child starts in milliseconds)."""
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+#: Seconds to wait for the child to have opened the file (a spawned child imports first).
+READY_TIMEOUT_S = 60.0
+
+
+def _context(start_method: str | None) -> Any:
+    """``start_method``, or fork where the platform has it (no re-import: the child starts in
+    milliseconds). A process holding sockets or threads of its own (the real arm's RTDE
+    connection) should ask for "spawn": a forked child would inherit the sockets."""
+    if start_method is None:
+        methods = multiprocessing.get_all_start_methods()
+        start_method = "fork" if "fork" in methods else "spawn"
+    return multiprocessing.get_context(start_method)
 
 
 class WriterProcess:
-    """The parent's handle on the child that writes ``path``; see the module docstring."""
+    """The parent's handle on the child that writes ``path``; see the module docstring.
 
-    def __init__(self, path: Path, fast_append: bool = True) -> None:
+    The constructor returns once the child has opened the file, so the loop never waits for
+    a child that is still starting."""
+
+    def __init__(
+        self, path: Path, fast_append: bool = True, start_method: str | None = None
+    ) -> None:
         self.path = path
-        context = _context()
+        context = _context(start_method)
         parent_end, child_end = context.Pipe()
         forked = context.get_start_method() == "fork"
         self._process = context.Process(
@@ -146,6 +160,16 @@ class WriterProcess:
         child_end.close()
         self._conn: Connection | None = parent_end
         self._batch: list[tuple[Any, ...]] = []
+        try:
+            ready = parent_end.poll(READY_TIMEOUT_S) and parent_end.recv()
+        except (EOFError, OSError):
+            ready = None
+        if not ready or ready[0] != "ready":
+            note = ready[1] if ready and ready[0] == "error" else "it did not start"
+            self._conn = None
+            parent_end.close()
+            self._process.join(timeout=5.0)
+            raise WriterProcessError(f"{path}: the recorder process failed: {note}")
 
     def write(self, record: CycleRecord) -> None:
         """Queue one cycle; a full batch goes to the child."""

@@ -279,16 +279,24 @@ class EpisodeRecorder:
     (:mod:`handover.record.background`), so a cycle costs the loop a few microseconds instead
     of ~90; the file is the same byte for byte. ``fast_append``: append the 500 Hz messages
     straight into mcap's chunk (:class:`_ChunkAppender`); off only to compare with mcap's own.
+    ``start_method``: how the child starts (default fork where available; "spawn" for a
+    process with sockets of its own, e.g. connected to a real arm).
     """
 
-    def __init__(self, path: str | Path, fast_append: bool = True, background: bool = True) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        fast_append: bool = True,
+        background: bool = True,
+        start_method: str | None = None,
+    ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.cycles = 0
         self._process: WriterProcess | None = None
         if background:
             self.path.open("wb").close()  # a path that cannot be written fails here, at once
-            self._process = WriterProcess(self.path, fast_append)
+            self._process = WriterProcess(self.path, fast_append, start_method)
             self._stream: IO[bytes] | None = None
             return
         self._stream = self.path.open("wb")

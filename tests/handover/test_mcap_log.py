@@ -361,3 +361,16 @@ def test_the_log_is_finished_when_the_loop_process_dies_without_closing(tmp_path
         time.sleep(0.05)
     log = read_episode(path)
     assert len(log.t_s) == len(records)
+
+
+def test_a_spawned_writer_process_writes_the_same_bytes(tmp_path: Path) -> None:
+    """The real arm's loop spawns its writer (a forked one would inherit the RTDE sockets)."""
+    records = _episode(n=120)
+    with EpisodeRecorder(tmp_path / "spawned.mcap", start_method="spawn") as rec:
+        for record in records:
+            rec.write(record)
+    with EpisodeRecorder(tmp_path / "here.mcap", background=False) as rec:
+        for record in records:
+            rec.write(record)
+    assert (tmp_path / "spawned.mcap").read_bytes() == (tmp_path / "here.mcap").read_bytes()
+

@@ -129,17 +129,23 @@ class SimWorld:
         self.faults = faults
         self.phase_start: dict[str, float] = {}
         self._touching = False
-        # A bound method made once instead of a new closure every cycle (speed).
+        # Own kinematics data (one frame's placement instead of all frames': ~2 us instead of
+        # ~6 us), and a bound method made once instead of a new closure every cycle (speed).
+        self._kinematics = model.model.createData()
         self._q_rad = np.zeros(6)
         self._rotation = self._rotation_base_sensor
 
     def _rotation_base_sensor(self) -> np.ndarray:
-        """The sensor's (= flange's) orientation in the base frame (3, 3) at this cycle's q.
+        """The sensor's (= flange's) orientation in the base frame (3, 3) at this cycle's q:
+        the numbers of :meth:`UR5eModel.flange_pose`, bit for bit.
 
-        Through ``model.flange_pose`` on the model the controller shares, on purpose: the
-        controller's results depend on what this call leaves in ``model.data`` (computing it
-        on separate data changed the tapper episode's joint speeds in the 19th digit)."""
-        return self.model.flange_pose(self._q_rad).rotation
+        Column-major like Pinocchio's own (Eigen's) matrices, on purpose: ``rotation.T @ v``
+        rounds differently for a C-ordered copy, and the person's forces would change in the
+        last bits (the tapper episode's readings did)."""
+        model, data = self.model.model, self._kinematics
+        pin.forwardKinematics(model, data, self._q_rad)
+        placement = pin.updateFramePlacement(model, data, self.model.flange_frame_id)
+        return placement.rotation.copy(order="F")  # a copy: the view would outlive placement
 
     def after_cycle(self, record: CycleRecord) -> None:
         """Act for the coming period: start phases, inject faults, apply the person's forces."""

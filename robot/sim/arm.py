@@ -151,7 +151,7 @@ class ArmDynamics:
         full = fext is not None or not self.skip_free_dynamics
         if not full:
             # Without contact a step is a function of z alone. Holding still, the servo sits
-            # at an exact fixed point (about half the cycles of an episode): the same z as
+            # at an exact fixed point (a third of the shipped episodes' cycles): the same z as
             # last step gives the same bits, so the last state stands (speed).
             z_bytes = z.tobytes()
             if z_bytes == self._last_z_bytes:

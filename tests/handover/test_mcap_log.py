@@ -373,4 +373,3 @@ def test_a_spawned_writer_process_writes_the_same_bytes(tmp_path: Path) -> None:
         for record in records:
             rec.write(record)
     assert (tmp_path / "spawned.mcap").read_bytes() == (tmp_path / "here.mcap").read_bytes()
-

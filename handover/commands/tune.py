@@ -13,7 +13,6 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
 
 NAME = "tune"
 HELP = "tune the release thresholds over a population of simulated takers"
@@ -98,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
         SweepJob,
         by_candidate,
         default_workers,
+        load_grid,
         run_local,
     )
 
@@ -168,23 +168,3 @@ def run(args: argparse.Namespace) -> int:
 
 def _ms(value_s: float | None) -> str:
     return "-" if value_s is None else f"{value_s * 1000:.0f} ms"
-
-
-def load_grid(path: Path, base: Any) -> Any:
-    """The candidate grid of a ``--grid`` file; a dimension the file leaves out keeps the
-    shipped controller's single value (a four-key file from before ``min_lift_n`` was tuned
-    means the same candidates as it did then)."""
-    import dataclasses
-    import tomllib
-
-    from handover.config import load_dataclass
-    from handover.tune.sweep import GRID_FIELDS, SearchGrid, Thresholds
-
-    grid = load_dataclass(SearchGrid, path)
-    try:
-        given = set(tomllib.loads(path.read_text()))
-    except (OSError, tomllib.TOMLDecodeError):
-        given = set(GRID_FIELDS)  # load_dataclass has read it; keep what it made
-    shipped = Thresholds.of(base)
-    missing = {name: (getattr(shipped, name),) for name in GRID_FIELDS if name not in given}
-    return dataclasses.replace(grid, **missing)

@@ -26,10 +26,11 @@ import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 from typing import TextIO
 
 from behaviors.config import ControllerConfig, GateThresholds, GestureTiming
-from handover.config import FieldError
+from handover.config import FieldError, from_mapping, load_toml
 from handover.tune.population import Population, sample_scenario
 
 
@@ -110,6 +111,15 @@ class SearchGrid:
             Thresholds(*combo)
             for combo in itertools.product(*(getattr(self, name) for name in GRID_FIELDS))
         ]
+
+
+def load_grid(path: Path, base: ControllerConfig) -> SearchGrid:
+    """The candidate grid of a ``--grid`` file; a dimension the file leaves out keeps
+    ``base``'s single value (a four-key file from before ``min_lift_n`` was tuned means the
+    same candidates as it did then). Errors name the file and the field."""
+    shipped = Thresholds.of(base)
+    data = {name: [getattr(shipped, name)] for name in GRID_FIELDS} | load_toml(path)
+    return from_mapping(SearchGrid, data, source=str(path))
 
 
 @dataclass(frozen=True)

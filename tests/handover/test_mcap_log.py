@@ -373,3 +373,25 @@ def test_a_spawned_writer_process_writes_the_same_bytes(tmp_path: Path) -> None:
         for record in records:
             rec.write(record)
     assert (tmp_path / "spawned.mcap").read_bytes() == (tmp_path / "here.mcap").read_bytes()
+
+
+def test_the_writer_process_carries_every_field_of_a_cycle_record() -> None:
+    """pack/unpack list the fields by hand (a generic loop costs the 500 Hz path 2.5 us): a
+    field added to CycleRecord and forgotten there fails here."""
+    from dataclasses import fields
+
+    from handover.record.background import pack, unpack
+
+    record = _episode(n=161)[160]  # a cycle with events, probabilities, gate and truth
+    record.notes = ["a note"]
+    record.chart_state = "present"
+    record.compute_cpu_us = 123.0
+    packed = pack(record)
+    assert len(packed) == len(fields(CycleRecord))
+    back = unpack(packed)
+    for f in fields(CycleRecord):
+        mine, theirs = getattr(record, f.name), getattr(back, f.name)
+        if isinstance(mine, np.ndarray):
+            np.testing.assert_array_equal(theirs, mine)
+        else:
+            assert theirs == mine, f.name

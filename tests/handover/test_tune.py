@@ -12,11 +12,10 @@ import pytest
 
 from behaviors.config import ControllerConfig
 from handover.cli import main
-from handover.commands.tune import load_grid
 from handover.config import load_dataclass
 from handover.episode import load_controller_config
 from handover.tune.population import load_population
-from handover.tune.sweep import EpisodeResult, SweepJob, run_local
+from handover.tune.sweep import EpisodeResult, SweepJob, load_grid, run_local
 
 #: Cooperative people only: they grab soon and take 60-90 % of the weight.
 TINY_POPULATION = """

@@ -13,7 +13,6 @@ import torch
 from behaviors.config import ControllerConfig, GateThresholds, SafetyLimits
 from behaviors.controller import GRAVITY_M_S2, ControllerOutputs
 from behaviors.release_gate import gate_condition
-from handover.commands.tune import load_grid
 from handover.episode import EpisodeOptions, load_controller_config, run_episode
 from handover.record.cycle import CycleRecord
 from handover.tune.population import load_population, sample_scenario
@@ -25,7 +24,7 @@ from handover.tune.shared import (
     opening_delay_s,
     reference_config,
 )
-from handover.tune.sweep import SweepJob, run_task, run_unit
+from handover.tune.sweep import SweepJob, load_grid, run_task, run_unit
 from robot.backend import GripperState
 from robot.sim.gripper import Gripper
 from robot.sim.params import GripperParams

@@ -187,7 +187,7 @@ class HandoverLoop:
                 flange_position = np.array(placement.translation)
             if contact is not None:
                 contact_sensor = contact.wrench_sensor
-                force_base = contact.wrench_base[:3]
+                force_base = contact.force_base_n
                 self.held.update(force_base)
                 if self._state not in ("", "idle", "acquire"):
                     # While grasping, the object's weight shows as "contact" until the load
@@ -349,7 +349,7 @@ class HandoverLoop:
         force_base = np.full(3, np.nan)
         if np.all(np.isfinite(raw)):
             contact = self.compensator.update(state.q_rad, state.dq_rad_s, ddq, raw)
-            contact_sensor, force_base = contact.wrench_sensor, contact.wrench_base[:3]
+            contact_sensor, force_base = contact.wrench_sensor, contact.force_base_n
             self.detector.push(state.t_s, contact_sensor[:3])
         self.backend.command_joints(self._q_cmd)
         noted, self._observed = self._observed, True

@@ -104,8 +104,7 @@ class RecordedContact:
         w = np.nan_to_num(self._wrench[i])
         r, self.sensor_position_base_m = self._poses[i]
         self.sensor_rotation_base = r
-        base = np.concatenate((r @ w[:3], r @ w[3:]))
-        return ContactWrench(w, base, float(np.linalg.norm(w[:3])))
+        return ContactWrench(w, r @ w[:3], float(np.linalg.norm(w[:3])), r)
 
     def rezero(self) -> np.ndarray:
         return np.zeros(6)  # the recorded contact is already zeroed

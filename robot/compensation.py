@@ -37,9 +37,10 @@ import pinocchio as pin
 from scipy import signal
 
 from robot.errors import ParameterError
-from robot.model import GRAVITY_M_S2, InertialParams, UR5eModel
+from robot.model import InertialParams, UR5eModel
 
-_ZERO3 = np.zeros(3)
+_ZERO6 = np.zeros(6)
+_ZERO6.setflags(write=False)
 
 
 @dataclass(frozen=True)
@@ -73,13 +74,21 @@ class CompensationSettings:
 class ContactWrench(NamedTuple):
     """The compensated wrench: what the person applies to the tool, at the sensor origin.
 
-    ``wrench_sensor``: [fx, fy, fz (N), tx, ty, tz (Nm)] in sensor axes; ``wrench_base``: the
-    same wrench in base axes (rotated, same reference point); ``force_norm_n``: |force| [N].
+    ``wrench_sensor``: [fx, fy, fz (N), tx, ty, tz (Nm)] in sensor axes; ``force_base_n``:
+    its force (3,) in base axes; ``force_norm_n``: |force| [N]; ``rotation_base``: the sensor's
+    orientation in the base frame (3, 3) that rotates one into the other.
     """
 
     wrench_sensor: np.ndarray
-    wrench_base: np.ndarray
+    force_base_n: np.ndarray
     force_norm_n: float
+    rotation_base: np.ndarray
+
+    @property
+    def wrench_base(self) -> np.ndarray:
+        """The same wrench in base axes (rotated, same reference point) (6,) [N, Nm]."""
+        torque = self.rotation_base.dot(self.wrench_sensor[3:])
+        return np.concatenate((self.force_base_n, torque))
 
 
 class WristCompensator:
@@ -107,7 +116,6 @@ class WristCompensator:
         self._bias = b.copy()
         self._load = load
         self._theta = load.to_vector()
-        self._zero_motion = pin.Motion.Zero()
         #: The sensor's pose (base frame) at the last call's joint angles.
         self.sensor_position_base_m = np.zeros(3)
         self.sensor_rotation_base = np.eye(3)
@@ -138,24 +146,21 @@ class WristCompensator:
         """Return (wrench [N, Nm] (6,) the flange applies to hold and move the load, in the
         sensor frame; the sensor's orientation in the base frame (3, 3))."""
         model, data, fid = self._model, self._data, self._fid
+        # RNEA's forward pass gives the sensor frame's velocity and its acceleration minus the
+        # model's gravity (``a_gf``) and the frame's body regressor is built from them: two
+        # calls instead of forward kinematics with velocity and acceleration, two frame
+        # queries and gravity added by hand (7 instead of 12 us). RNEA leaves the world
+        # placements alone: the zeroth-order forward kinematics gives the sensor's pose.
         if self.settings.inertial_term:
-            pin.forwardKinematics(model, data, q_rad, dq_rad_s, ddq_rad_s2)
+            pin.rnea(model, data, q_rad, dq_rad_s, ddq_rad_s2)
         else:
-            pin.forwardKinematics(model, data, q_rad)
+            pin.rnea(model, data, q_rad, _ZERO6, _ZERO6)  # at rest: gravity only
+        load_wrench = pin.frameBodyRegressor(model, data, fid).dot(self._theta)
+        pin.forwardKinematics(model, data, q_rad)
         placement = pin.updateFramePlacement(model, data, fid)  # a copy, not a view
         self.sensor_position_base_m = placement.translation
         self.sensor_rotation_base = rotation = placement.rotation
-        # Gravity (0, 0, -g) in the sensor frame is -g times the rotation's third row.
-        minus_gravity_sensor = GRAVITY_M_S2 * rotation[2]
-        if self.settings.inertial_term:
-            velocity = pin.getFrameVelocity(model, data, fid, pin.ReferenceFrame.LOCAL)
-            accel = pin.getFrameAcceleration(model, data, fid, pin.ReferenceFrame.LOCAL)
-            accel.linear = accel.linear + minus_gravity_sensor
-            regressor = pin.bodyRegressor(velocity, accel)
-        else:
-            at_rest = pin.Motion(minus_gravity_sensor, _ZERO3)
-            regressor = pin.bodyRegressor(self._zero_motion, at_rest)
-        return regressor.dot(self._theta), rotation
+        return load_wrench, rotation
 
     def update(
         self,
@@ -185,9 +190,9 @@ class WristCompensator:
                 self._bias += step
                 residual -= step
         contact = -residual
-        wrench_base = np.concatenate((rotation.dot(contact[:3]), rotation.dot(contact[3:])))
-        f = contact[:3].tolist()
-        return ContactWrench(contact, wrench_base, math.hypot(f[0], f[1], f[2]))
+        force = contact[:3]
+        f = force.tolist()
+        return ContactWrench(contact, rotation.dot(force), math.hypot(f[0], f[1], f[2]), rotation)
 
     def rezero(self) -> np.ndarray:
         """Fold the mean residual of the recent window into the bias; return the change (6,).

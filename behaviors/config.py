@@ -61,21 +61,30 @@ class GateThresholds:
     """When the gripper may open while the person grabs the object (the tuned thresholds).
 
     Release when a grab is held AND (the person carries at least ``min_load_share`` of the
-    payload's weight and at least ``min_lift_n`` of it OR pulls with ``min_pull_n``) and that
-    has held for ``dwell_s``. ``min_lift_n`` keeps a light object's share, a newton or two
-    within the grip's and the sensor's noise, from opening the gate on its own.
+    payload's weight and has lifted at least ``min_lift_n`` since the grab's onset OR pulls
+    with ``min_pull_n``) and that has held for ``dwell_s``. ``min_lift_n`` keeps a light
+    object's share, a newton or two within the grip's and the sensor's noise, from opening the
+    gate on its own.
+
+    ``onset_lift_cap_n``: the lift the controller already reads when it enters ``engaged`` is
+    the grip's own doing (a firm squeeze's contact forces wander in direction, so the net force
+    has a newton or so in any direction before the person takes anything); up to this much of
+    it is subtracted from the lift for the rest of that contact. The cap bounds what a grab
+    read late, after the take began, can hide. 0 counts the whole lift, as before.
     """
 
     min_load_share: float = 0.25  # [1] share of the payload's weight the person carries
     min_pull_n: float = 3.0  # [N] horizontal pull away from the robot, base frame
     dwell_s: float = 0.05  # [s] how long the condition must hold
-    min_lift_n: float = 1.0  # [N] the carried share must also weigh at least this much
+    min_lift_n: float = 1.0  # [N] lift gained since the grab's onset, at least this much
+    onset_lift_cap_n: float = 1.0  # [N] at most this much of the onset's lift is discounted
 
     def __post_init__(self) -> None:
         _fraction(self, "min_load_share")
         _positive(self, "min_pull_n")
         _non_negative(self, "min_lift_n")
         _non_negative(self, "dwell_s")
+        _non_negative(self, "onset_lift_cap_n")
 
 
 @dataclass(frozen=True, slots=True)

@@ -23,11 +23,14 @@ import numpy as np
 from behaviors.chart import HandoverChart
 from behaviors.commands import LoadChange, MotionCommand, Outcome, Stop
 from behaviors.config import ControllerConfig
+from behaviors.release_gate import GRAVITY_M_S2 as GRAVITY_M_S2  # re-exported [m/s^2]
 from behaviors.release_gate import (
     DwellTracker,
     GateInputs,
     GateVerdict,
+    OnsetLift,
     away_direction_xy,
+    carried_force_n,
     gate_condition,
     load_share,
     pull_force_n,
@@ -39,8 +42,6 @@ from perception.gestures import Gesture, GestureEvent
 _ONSET_EVENTS = {Gesture.GRAB: "grab", Gesture.SLIP: "slip", Gesture.TOUCH: "touch"}
 _MOVING = frozenset({"transport", "approach", "retreat"})
 _ALWAYS = frozenset({"fault_detected"})
-#: Standard gravity [m/s^2], to weigh the share of the payload the person carries.
-GRAVITY_M_S2 = 9.81
 #: Clock arithmetic slack [s]: a duration within 1 ns of its limit has reached it.
 _EPS_S = 1e-9
 
@@ -137,6 +138,8 @@ class HandoverController:
         self.chart = HandoverChart(config, home_position_m, handover_position_m)
         self._safety = SafetyMonitor(config.safety)
         self._dwell = DwellTracker()
+        self._onset_lift = OnsetLift()
+        self._contact_lapsed = True  # no contact since the onset lift was taken: take a new one
         self._step_index = 0
         self._state_id = self.chart.state_id  # cached: the chart changes only in _send
         self._motion_step = -1
@@ -238,6 +241,8 @@ class HandoverController:
         if self._gesture_contact and not contact:
             self._send("contact_ended", t)
         self._gesture_contact = contact
+        if not contact:
+            self._contact_lapsed = True
 
         gate, rezero = self._watch(inp, force, force_norm, held, t)
         deadline = self.chart.deadline
@@ -359,7 +364,10 @@ class HandoverController:
         thresholds = self.config.gate
         grab_held = inp.active_gesture is Gesture.GRAB
         share = load_share(held, self._expected_mass_kg)
-        lift = share * (self._expected_mass_kg or 0.0) * GRAVITY_M_S2
+        # The lift since the grab's onset: what the grip's own wobble showed when the grab was
+        # named (up to the cap) is not a take.
+        carried = carried_force_n(held, self._expected_mass_kg)
+        lift = self._onset_lift.update(carried, thresholds.onset_lift_cap_n)
         direction = away_direction_xy(inp.flange_position_base_m, self.config.person_direction_xy)
         pull = pull_force_n(force, direction)
         held_s = self._dwell.update(t, gate_condition(grab_held, share, lift, pull, thresholds))
@@ -406,6 +414,9 @@ class HandoverController:
             self._entered_step = self._step_index
             if new_state == "engaged":
                 self._dwell.reset()
+                if self._contact_lapsed:  # a new contact (a revised guess of one keeps its onset)
+                    self._onset_lift.reset()
+                    self._contact_lapsed = False
             if new_state == "acquire":
                 self._acquire_since_s = None
             if new_state == "verify":

@@ -3,12 +3,14 @@
 Human givers begin releasing at the taker's first contact and let go as the taker takes the
 load. The robot's gripper is binary, so the gate opens it once the person shows they carry the
 object: a grab is held AND (the person carries at least ``min_load_share`` of the payload's
-weight, and at least ``min_lift_n`` newtons of it, OR pulls horizontally away from the robot
-with at least ``min_pull_n``) and that has held for ``dwell_s``. See docs/chart.md for the
-reasoning behind the defaults.
+weight and has lifted at least ``min_lift_n`` newtons since the grab's onset, OR pulls
+horizontally away from the robot with at least ``min_pull_n``) and that has held for
+``dwell_s``. See docs/chart.md for the reasoning behind the defaults.
 
-:func:`load_share` and :func:`pull_force_n` turn the compensated force and the held-mass
-estimate into the gate's inputs; :class:`DwellTracker` measures how long the condition has
+:func:`load_share`, :func:`carried_force_n` and :func:`pull_force_n` turn the compensated force
+and the held-mass estimate into the gate's inputs; :class:`OnsetLift` discounts the lift that
+the grip itself makes at the grab's onset (a take is a change after the grab; a firm grip's
+wobble is there from the start); :class:`DwellTracker` measures how long the condition has
 held on the loop's clock; :func:`release_gate` decides.
 """
 
@@ -23,13 +25,16 @@ from behaviors.config import DirectionXY, GateThresholds
 
 #: Clock arithmetic slack [s]: a dwell within 1 ns of ``dwell_s`` has reached it.
 DWELL_SLACK_S = 1e-9
+#: Standard gravity [m/s^2], to weigh what the person carries.
+GRAVITY_M_S2 = 9.81
 
 
 class GateInputs(NamedTuple):
     """One evaluation of the gate (NamedTuples: immutable and cheap, built every cycle).
 
     ``grab_held``: the detector's current gesture is a grab; ``load_share`` [1]: share of the
-    payload's weight the person carries; ``lift_n`` [N]: that share's weight; ``pull_n`` [N]:
+    payload's weight the person carries; ``lift_n`` [N]: the upward force the person has added
+    since the grab's onset (:class:`OnsetLift`); ``pull_n`` [N]:
     horizontal force away from the robot, base frame; ``held_s`` [s]: how long the condition
     has held (0 on its first cycle).
     """
@@ -49,7 +54,7 @@ class GateVerdict(NamedTuple):
     grab_held: bool
     load_share: float
     lift_n: float
-    load_share_reached: bool  # the share and its weight both reached
+    load_share_reached: bool  # the share and the lift since the onset both reached
     pull_n: float
     pull_reached: bool
     held_s: float
@@ -62,8 +67,8 @@ class GateVerdict(NamedTuple):
 def gate_condition(
     grab_held: bool, load_share: float, lift_n: float, pull_n: float, thresholds: GateThresholds
 ) -> bool:
-    """Return True when a grab is held and the load (share and weight) or the pull reaches
-    its minimum. NaN values never satisfy the condition.
+    """Return True when a grab is held and the load (share and the lift since the grab's
+    onset) or the pull reaches its minimum. NaN values never satisfy the condition.
     """
     return grab_held and (
         (load_share >= thresholds.min_load_share and lift_n >= thresholds.min_lift_n)
@@ -102,6 +107,57 @@ def load_share(held_mass_kg: float, expected_mass_kg: float | None) -> float:
     if not math.isfinite(held_mass_kg):
         return 0.0
     return min(1.0, max(0.0, 1.0 - held_mass_kg / expected_mass_kg))
+
+
+def carried_force_n(held_mass_kg: float, expected_mass_kg: float | None) -> float:
+    """Return the upward force [N] the person applies to the payload: its weight minus the
+    weight the gripper still holds, ``(expected_mass - held_mass) * g``.
+
+    Not clipped (a person pushing the object up gives more than its weight; pressing it down,
+    less than 0); 0 when the payload mass is unknown, not positive or either value is not
+    finite, like :func:`load_share`.
+    """
+    if expected_mass_kg is None or not (math.isfinite(expected_mass_kg) and expected_mass_kg > 0):
+        return 0.0
+    if not math.isfinite(held_mass_kg):
+        return 0.0
+    return (expected_mass_kg - held_mass_kg) * GRAVITY_M_S2
+
+
+class OnsetLift:
+    """The lift a grab shows from its onset, which the grip itself makes, and the lift since.
+
+    A firm squeeze's contact forces wander in direction, so the net force of a grab carries a
+    newton or so in any direction, upward included, before the person takes anything: on a
+    0.1 kg object that is its whole weight. A take is a change after the grab. So the first
+    reading of a contact (the controller's first gate evaluation after entering ``engaged``
+    since the detector last reported no contact) is kept, clipped to ``[0, cap_n]``, and
+    subtracted from every later one of that contact. The cap bounds what a grab read late,
+    after the take began, can hide; a lift read downward at the onset is not added.
+    """
+
+    __slots__ = ("_onset_n",)
+
+    def __init__(self) -> None:
+        self._onset_n: float | None = None
+
+    @property
+    def onset_n(self) -> float | None:
+        """The discounted onset lift [N], or None before the contact's first reading."""
+        return self._onset_n
+
+    def reset(self) -> None:
+        """Forget the onset (the contact ended: the next grab is a new one)."""
+        self._onset_n = None
+
+    def update(self, carried_n: float, cap_n: float) -> float:
+        """Return the lift [N] gained since the onset: ``carried_n`` (:func:`carried_force_n`)
+        minus the onset's. The first call after :meth:`reset` takes ``carried_n`` as the onset
+        (clipped to ``[0, cap_n]``; a non-finite reading counts as 0) and returns the rest."""
+        if self._onset_n is None:
+            onset = carried_n if math.isfinite(carried_n) else 0.0
+            self._onset_n = min(max(onset, 0.0), cap_n)
+        return carried_n - self._onset_n
 
 
 def away_direction_xy(

@@ -322,6 +322,7 @@ def compare_models(
             for k, s in classifiers.items()
         },
         cnn_search={
+            "rotate_augment": b.cnn.rotate_augment,
             "config": search.config.to_dict(),
             "val_loss": search.best_val_loss,
             "val_accuracy": search.best_val_accuracy,

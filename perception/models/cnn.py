@@ -21,6 +21,7 @@ from torch.nn import functional
 from perception.errors import ParameterError
 from perception.gestures import LABELS
 from perception.models.training import (
+    Augment,
     Progress,
     TrainBudget,
     TrainRecord,
@@ -160,6 +161,9 @@ class SearchBudget:
     round_two: TrainBudget = TrainBudget(max_epochs=40, patience=8, batch_size=64)
     n_round_two: int = 3
     candidates: tuple[CnnConfig, ...] = DEFAULT_CANDIDATES
+    #: Turn every training window by its own random rotation, every epoch (see
+    #: :func:`rotation_augment`); the input is then normalised isotropically.
+    rotate_augment: bool = True
 
     def __post_init__(self) -> None:
         if not self.candidates:
@@ -185,6 +189,45 @@ def _tensors(x: NDArray[np.floating], y: NDArray[np.integer]) -> tuple[torch.Ten
         torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)),
         torch.from_numpy(np.asarray(y, dtype=np.int64)),
     )
+
+
+def rotation_augment(rng: np.random.Generator) -> Augment:
+    """A batch transform turning each window (W, 3) of force (or (W, 6) of force and torque,
+    both by the same rotation) by its own uniformly random proper rotation, drawn from a torch
+    generator seeded from ``rng`` (deterministic).
+
+    Why: the sensor frame's orientation to the person differs between people, grasps and arm
+    poses, and a gesture is the same gesture in any frame; the held-out subjects of the
+    comparison come at the tool from directions the training subjects did not.
+    """
+    gen = torch.Generator().manual_seed(int(rng.integers(0, 2**62)))
+
+    def rotate(x: torch.Tensor) -> torch.Tensor:
+        b, c = x.shape[0], x.shape[2]
+        q, r = torch.linalg.qr(torch.randn(b, 3, 3, generator=gen))
+        q = q * torch.sign(torch.diagonal(r, dim1=1, dim2=2)).unsqueeze(1)  # Haar-uniform
+        q = q * torch.sign(torch.linalg.det(q)).view(b, 1, 1)  # proper: torque is axial
+        return torch.cat([x[:, :, k : k + 3] @ q for k in range(0, c, 3)], dim=2)
+
+    return rotate
+
+
+def normalisation(
+    x_train: NDArray[np.floating], isotropic: bool
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Return (mean, std) per input channel of (N, T, C) training windows.
+
+    ``isotropic``: mean 0 and one scale (the RMS) per 3-axis block, so that a rotated window
+    normalises to the rotated normalised window (per-axis statistics would not).
+    """
+    flat = np.asarray(x_train, dtype=np.float64).reshape(-1, x_train.shape[2])
+    if not isotropic:
+        return flat.mean(axis=0), flat.std(axis=0) + 1e-6
+    c = flat.shape[1]
+    std = np.concatenate(
+        [np.full(3, np.sqrt(np.mean(flat[:, k : k + 3] ** 2)) + 1e-6) for k in range(0, c, 3)]
+    )
+    return np.zeros(c), std
 
 
 def train_cnn(
@@ -227,10 +270,11 @@ def search_cnn(
     rng: np.random.Generator,
     progress: Progress | None = None,
 ) -> SearchResult:
-    """Run the paper's two-round search and return the lowest-validation-loss model."""
+    """Run the paper's two-round search and return the lowest-validation-loss model (with
+    ``budget.rotate_augment``, every candidate trains on randomly rotated windows)."""
     say = progress if progress is not None else (lambda _msg: None)
-    mean = x_train.reshape(-1, x_train.shape[2]).mean(axis=0)
-    std = x_train.reshape(-1, x_train.shape[2]).std(axis=0) + 1e-6
+    mean, std = normalisation(x_train, isotropic=budget.rotate_augment)
+    augment = rotation_augment(rng) if budget.rotate_augment else None
     train = _tensors(x_train, y_train)
     val = _tensors(x_val, y_val)
     survivors: list[tuple[float, int, GestureCnn]] = []
@@ -240,7 +284,7 @@ def search_cnn(
         model = GestureCnn(config, mean, std)
         record = fit(
             model, train, val, nn.functional.cross_entropy, config.learning_rate,
-            budget.round_one, rng, score_fn=accuracy_of_logits, keep="score",
+            budget.round_one, rng, score_fn=accuracy_of_logits, keep="score", augment=augment,
         )  # fmt: skip
         round_one.append((config, record.best_val_score))
         survivors.append((record.best_val_score, -i, model))
@@ -255,7 +299,7 @@ def search_cnn(
         config = model.config
         record = fit(
             model, train, val, nn.functional.cross_entropy, config.learning_rate / 10.0,
-            budget.round_two, rng, score_fn=accuracy_of_logits, keep="loss",
+            budget.round_two, rng, score_fn=accuracy_of_logits, keep="loss", augment=augment,
         )  # fmt: skip
         round_two.append((config, record.best_val_loss))
         say(

@@ -19,6 +19,8 @@ from perception.errors import ParameterError
 
 LossFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 ScoreFn = Callable[[torch.Tensor, torch.Tensor], float]
+#: A training-batch transform (B, W, C) -> (B, W, C), e.g. a random rotation per window.
+Augment = Callable[[torch.Tensor], torch.Tensor]
 Progress = Callable[[str], None]
 
 
@@ -82,8 +84,11 @@ def fit(
     keep: Literal["loss", "score"] = "loss",
     progress: Progress | None = None,
     label: str = "",
+    augment: Augment | None = None,
 ) -> TrainRecord:
-    """Train ``model`` in place with Adam and return its history; it keeps the best weights."""
+    """Train ``model`` in place with Adam and return its history; it keeps the best weights.
+
+    ``augment``: applied to every training batch (never to the validation set)."""
     if not learning_rate > 0:
         raise ParameterError("learning_rate", learning_rate, "must be > 0")
     if keep == "score" and score_fn is None:
@@ -103,7 +108,8 @@ def fit(
         for start in range(0, n, budget.batch_size):
             idx = order[start : start + budget.batch_size]
             optimiser.zero_grad()
-            loss = loss_fn(model(x_train[idx]), y_train[idx])
+            batch = x_train[idx] if augment is None else augment(x_train[idx])
+            loss = loss_fn(model(batch), y_train[idx])
             loss.backward()
             optimiser.step()
             total += float(loss.detach()) * idx.shape[0]

@@ -5,7 +5,15 @@ import pytest
 import torch
 
 from perception.errors import ParameterError
-from perception.models.cnn import CnnConfig, GestureCnn, SearchBudget, search_cnn, train_cnn
+from perception.models.cnn import (
+    CnnConfig,
+    GestureCnn,
+    SearchBudget,
+    normalisation,
+    rotation_augment,
+    search_cnn,
+    train_cnn,
+)
 from perception.models.training import TrainBudget
 
 torch.set_num_threads(1)
@@ -75,6 +83,32 @@ def test_search_is_deterministic() -> None:
     a = search_cnn(x, y, x, y, budget, np.random.default_rng(14))
     b = search_cnn(x, y, x, y, budget, np.random.default_rng(14))
     np.testing.assert_array_equal(a.model.predict_proba(x), b.model.predict_proba(x))
+
+
+def test_rotation_augment_turns_each_window_rigidly_and_reproducibly() -> None:
+    x = torch.from_numpy(np.random.default_rng(15).normal(size=(8, 300, 6)).astype(np.float32))
+    a = rotation_augment(np.random.default_rng(16))(x)
+    b = rotation_augment(np.random.default_rng(16))(x)
+    torch.testing.assert_close(a, b)  # the same rng: the same rotations
+    rotations = []
+    for w, r in zip(x, a, strict=True):
+        # One proper rotation per window, the same for force and torque: solve r = w q.
+        q = torch.linalg.lstsq(w[:, :3].double(), r[:, :3].double()).solution
+        torch.testing.assert_close(q.T @ q, torch.eye(3, dtype=torch.float64), atol=1e-4, rtol=0)
+        assert float(torch.linalg.det(q)) == pytest.approx(1.0, abs=1e-4)
+        torch.testing.assert_close(w[:, 3:].double() @ q, r[:, 3:].double(), atol=1e-4, rtol=0)
+        rotations.append(q)
+    assert not torch.allclose(rotations[0], rotations[1], atol=0.1)  # each window its own
+
+
+def test_isotropic_normalisation_commutes_with_rotation() -> None:
+    x = np.random.default_rng(17).normal([1.0, -2.0, 0.5], [1.0, 3.0, 0.2], size=(50, 300, 3))
+    mean, std = normalisation(x, isotropic=True)
+    np.testing.assert_array_equal(mean, np.zeros(3))
+    assert std[0] == std[1] == std[2] == pytest.approx(np.sqrt(np.mean(x**2)), rel=1e-6)
+    mean, std = normalisation(x, isotropic=False)
+    np.testing.assert_allclose(mean, [1.0, -2.0, 0.5], atol=0.05)
+    np.testing.assert_allclose(std, [1.0, 3.0, 0.2], rtol=0.05)
 
 
 def test_bad_configs_are_parameter_errors() -> None:

@@ -60,9 +60,9 @@ _LAPSE_EXITS = frozenset({"grab", "slip", "touch", "fault_detected"})
 def reference_config(base: ControllerConfig, grace_s: float) -> ControllerConfig:
     """``base`` with ``grace_s`` and a gate that can never release: it needs a lift or a pull
     of :data:`NEVER_N`, far above the force limit at which the safety rules fault first."""
-    gate = GateThresholds(
-        min_load_share=1.0, min_pull_n=NEVER_N, dwell_s=base.gate.dwell_s, min_lift_n=NEVER_N
-    )
+    # Every other gate field (dwell, the onset-lift cap) stays the base's: the reference's
+    # recorded gate inputs are then the ones each candidate's own episode would see.
+    gate = replace(base.gate, min_load_share=1.0, min_pull_n=NEVER_N, min_lift_n=NEVER_N)
     return replace(base, gate=gate, gestures=replace(base.gestures, grace_s=grace_s))
 
 

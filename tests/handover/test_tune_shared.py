@@ -146,6 +146,15 @@ def test_the_reference_gate_can_never_release() -> None:
     assert gate_condition(True, 1.0, max_lift_n, 0.0, GateThresholds())  # a real gate would
 
 
+def test_the_reference_keeps_the_base_gates_other_fields() -> None:
+    """The recorded gate inputs (the lift gained since the grab's onset, capped by
+    ``onset_lift_cap_n``) must be the ones a candidate's own episode would compute."""
+    base = ControllerConfig()
+    base = replace(base, gate=replace(base.gate, onset_lift_cap_n=0.4, dwell_s=0.07))
+    gate = reference_config(base, 0.25).gate
+    assert gate.onset_lift_cap_n == 0.4 and gate.dwell_s == 0.07
+
+
 def test_open_step_is_where_the_simulated_gripper_opens() -> None:
     params = GripperParams()
     period_s = 0.002

@@ -23,7 +23,6 @@ import numpy as np
 from behaviors.chart import HandoverChart
 from behaviors.commands import LoadChange, MotionCommand, Outcome, Stop
 from behaviors.config import ControllerConfig
-from behaviors.release_gate import GRAVITY_M_S2 as GRAVITY_M_S2  # re-exported [m/s^2]
 from behaviors.release_gate import (
     DwellTracker,
     GateInputs,

@@ -33,7 +33,6 @@ from robot.identification import HeldMassEstimator
 from robot.model import InertialParams, UR5eModel
 from robot.motion import JointTrajectory, MotionLimits, solve_ik
 
-GRAVITY_M_S2 = 9.81
 #: Time constant of the held-mass estimate [s]: 20 ms keeps its noise near 10 g (0.15 N per
 #: sample) while adding little to the release latency (the gate reads it every cycle).
 HELD_MASS_TAU_S = 0.02

@@ -25,8 +25,8 @@ from perception.touch.slip import SlipParams, slip
 from perception.touch.tap import TapParams, tap
 from perception.touch.touch import HoldStyle, TouchParams, touch
 from perception.touch.trace import ContactTrace
+from robot.model import GRAVITY_M_S2
 
-GRAVITY_M_S2 = 9.81
 #: Where the person touches the object when the scenario gives no point [m], flange frame:
 #: between the gripper's fingertips.
 DEFAULT_POINT_M = (0.0, 0.0, 0.16)

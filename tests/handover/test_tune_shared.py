@@ -11,8 +11,8 @@ import pytest
 import torch
 
 from behaviors.config import ControllerConfig, GateThresholds, SafetyLimits
-from behaviors.controller import GRAVITY_M_S2, ControllerOutputs
-from behaviors.release_gate import gate_condition
+from behaviors.controller import ControllerOutputs
+from behaviors.release_gate import GRAVITY_M_S2, gate_condition
 from handover.episode import EpisodeOptions, load_controller_config, run_episode
 from handover.record.cycle import CycleRecord
 from handover.tune.population import load_population, sample_scenario

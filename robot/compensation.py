@@ -213,10 +213,10 @@ class JointAccelerationEstimator:
     """Causal joint-acceleration estimate [rad/s^2] from measured joint velocities.
 
     Backward difference of the velocity, then a second-order Butterworth low-pass filter
-    (``cutoff_hz``, designed with scipy) run sample by sample in direct form II transposed,
-    written as one 3x3 matrix acting on the stacked (input, state 1, state 2) of all joints:
-    the same filter as ``scipy.signal.lfilter`` (a test compares them), at one matrix product
-    per cycle instead of a dozen small array operations.
+    (``cutoff_hz``, designed with scipy) run sample by sample in direct form II transposed
+    (the same filter as ``scipy.signal.lfilter``; a test compares them), in plain Python
+    floats: six joints' worth of a biquad is ~4 us that way, against ~8 us of small numpy
+    operations.
     """
 
     def __init__(self, dt_s: float = 0.002, cutoff_hz: float = 50.0, n_joints: int = 6) -> None:
@@ -229,25 +229,28 @@ class JointAccelerationEstimator:
         b, a = b / a[0], a / a[0]
         self.dt_s = float(dt_s)
         self._rate_hz = 1.0 / self.dt_s
-        # Rows: out = b0 u + z0; z0' = b1 u - a1 out + z1; z1' = b2 u - a2 out (u: raw input).
-        self._step = np.array(
-            [
-                [b[0], 1.0, 0.0],
-                [b[1] - a[1] * b[0], -a[1], 1.0],
-                [b[2] - a[2] * b[0], -a[2], 0.0],
-            ]
-        )
-        self._stack = np.zeros((3, n_joints))  # (raw input, z0, z1) per joint
-        self._last_dq: np.ndarray | None = None
+        self._b = (float(b[0]), float(b[1]), float(b[2]))
+        self._a = (float(a[1]), float(a[2]))
+        self._n = int(n_joints)
+        self._z0 = [0.0] * self._n  # the filter's two states per joint
+        self._z1 = [0.0] * self._n
+        self._last_dq: list[float] | None = None
 
     def update(self, dq_rad_s: np.ndarray) -> np.ndarray:
         """Push this cycle's measured velocity [rad/s]; return the filtered acceleration."""
-        dq = np.array(dq_rad_s, dtype=float)
-        stack = self._stack
-        if self._last_dq is not None:
-            np.subtract(dq, self._last_dq, out=stack[0])
-            stack[0] *= self._rate_hz
+        dq = np.asarray(dq_rad_s, dtype=float).reshape(-1).tolist()
+        if len(dq) != self._n:
+            raise ParameterError("dq_rad_s", len(dq), f"expected {self._n} joint velocities")
+        last, rate = self._last_dq, self._rate_hz
         self._last_dq = dq
-        new = self._step @ stack
-        stack[1:] = new[1:]
-        return new[0]
+        b0, b1, b2 = self._b
+        a1, a2 = self._a
+        z0, z1 = self._z0, self._z1
+        out = [0.0] * self._n
+        for j in range(self._n):
+            u = (dq[j] - last[j]) * rate if last is not None else 0.0
+            y = b0 * u + z0[j]
+            z0[j] = b1 * u - a1 * y + z1[j]
+            z1[j] = b2 * u - a2 * y
+            out[j] = y
+        return np.array(out)

@@ -138,21 +138,7 @@ class DetectorModel:
         self.net = net or DetectorNet(header.architecture, header.window_samples, len(LABELS), c)
         self.net.eval()
         self._inv_scale = torch.from_numpy(1.0 / scale).view(1, c, 1)
-        # predict_window's preallocated input: one window as (1, C, 1, W), shared with a tensor,
-        # and views of the weights as 2-D convolutions (conv1d would add per-layer reshapes;
-        # views, so a later load_state_dict or training step is seen).
-        self._inv_scale_col = (1.0 / scale).reshape(c, 1)
-        self._one = np.zeros((1, c, 1, header.window_samples), dtype=np.float32)
-        self._one_t = torch.from_numpy(self._one)
-        self._convs_2d = [
-            (
-                conv.weight.detach().unsqueeze(2),
-                conv.bias,
-                (1, conv.stride[0]),
-                (0, conv.padding[0]),
-            )
-            for conv in (cast(nn.Conv1d, m) for m in self.net.convs)
-        ]
+        self._kernel: _WindowKernel | None = None
 
     @property
     def window_samples(self) -> int:
@@ -182,25 +168,27 @@ class DetectorModel:
         return p.numpy().astype(np.float64)
 
     def predict_window(self, window_sensor: np.ndarray) -> np.ndarray:
-        """Return the (5,) class probabilities of one (W, C) float32 window, the same numbers as
-        ``predict_proba(window[None])[0]`` (bit for bit: the same kernels) without its per-call
-        checks, allocations and reshapes: the detector's hot path, in eval mode (no dropout).
-        Not reentrant (one preallocated input buffer per model)."""
+        """Return the (5,) class probabilities of one (W, C) float32 window: the numbers of
+        ``predict_proba(window[None])[0]`` to float32 rounding (about 1e-7), at less than half
+        its cost: the detector's hot path, in eval mode (no dropout). Not reentrant (one set of
+        preallocated buffers per model).
+
+        The network runs in numpy (:class:`_WindowKernel`): for one window torch's convolution
+        costs ~290 us here, mostly per-call overhead around a 0.7 M multiply-add network, and
+        im2col views with one small matrix product per layer ~130 us. The kernel copies the
+        weights; it is rebuilt whenever a parameter changed (``load_state_dict``, a training
+        step: torch counts in-place writes in ``Tensor._version``).
+        """
         if window_sensor.shape != (self.window_samples, self.input_channels):
             raise ParameterError(
                 "window_sensor",
                 window_sensor.shape,
                 f"expected ({self.window_samples}, {self.input_channels})",
             )
-        # The same float32 products as logits(): channel / scale, here into a contiguous buffer.
-        np.multiply(window_sensor.T, self._inv_scale_col, out=self._one[0, :, 0])
-        with torch.inference_mode():
-            x = self._one_t
-            for weight, bias, stride, padding in self._convs_2d:
-                x = F.relu(F.conv2d(x, weight, bias, stride, padding))  # type: ignore[arg-type]
-            logits = F.linear(x.flatten(1), self.net.head.weight, self.net.head.bias)
-            p = torch.softmax(logits, dim=1)
-        return p.numpy()[0].astype(np.float64)
+        kernel = self._kernel
+        if kernel is None or not kernel.current():
+            kernel = self._kernel = _WindowKernel(self.net, self.header)
+        return kernel(window_sensor)
 
     def save(self, path: str | Path) -> None:
         """Write the model file (weights and JSON header) to ``path``."""
@@ -242,6 +230,84 @@ class DetectorModel:
                 raise ModelFileError(f"{p}: weights {name!r} are not finite")
         model.net.eval()
         return model
+
+
+class _WindowKernel:
+    """:class:`DetectorNet`'s forward pass for one window, in numpy (float32, as torch).
+
+    Each convolution is one matrix product: the layer's input sits time-major ``(L, C)`` in a
+    zero-padded buffer, and a strided view of it ``(L_out, k * C)`` (no copy: a window's ``k``
+    rows of ``C`` channels are contiguous) multiplies the weights rearranged to ``(k * C,
+    C_out)``; bias and ReLU write straight into the next layer's padded buffer. The head's
+    weights are permuted to the time-major flattening.
+    """
+
+    def __init__(self, net: DetectorNet, header: DetectorModelHeader) -> None:
+        self._params = tuple(net.parameters())
+        self._versions = tuple(t._version for t in self._params)
+        length = header.window_samples
+        self._inv_scale = (1.0 / np.asarray(header.input_scale, dtype=np.float32))[None, :]
+        convs = [cast(nn.Conv1d, m) for m in net.convs]
+        c_out = header.input_channels
+        # Per layer: its padded time-major input (L + 2p, C_in) and the strided view of it.
+        padded: list[np.ndarray] = []
+        views: list[np.ndarray] = []
+        lengths = [length]
+        for conv in convs:
+            c_out, c_in, k = conv.weight.shape
+            s, p = int(conv.stride[0]), int(conv.padding[0])
+            l_out = (length + 2 * p - k) // s + 1
+            buf = np.zeros((length + 2 * p, c_in), dtype=np.float32)
+            row, col = buf.strides
+            padded.append(buf[p : p + length])
+            views.append(
+                np.lib.stride_tricks.as_strided(
+                    buf, shape=(l_out, k * c_in), strides=(row * s, col), writeable=False
+                )
+            )
+            length = l_out
+            lengths.append(length)
+        self._first = padded[0]
+        self._layers: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        for i, conv in enumerate(convs):
+            weight = conv.weight.detach().numpy()  # (C_out, C_in, k)
+            n_out, n_in, k = weight.shape
+            w = np.ascontiguousarray(weight.transpose(2, 1, 0).reshape(k * n_in, n_out))
+            bias = (
+                conv.bias.detach().numpy().copy()
+                if conv.bias is not None
+                else np.zeros(n_out, dtype=np.float32)
+            )
+            out = np.empty((lengths[i + 1], n_out), dtype=np.float32)
+            relu_out = padded[i + 1] if i + 1 < len(convs) else out  # the next layer's input
+            self._layers.append((views[i], w, bias, out, relu_out))
+        head = net.head.weight.detach().numpy()  # (n_labels, C * L), channel-major
+        n = head.shape[0]
+        self._head = np.ascontiguousarray(
+            head.reshape(n, c_out, length).transpose(0, 2, 1).reshape(n, length * c_out)
+        )
+        self._head_bias = net.head.bias.detach().numpy().copy()
+        self._last = self._layers[-1][4]
+
+    def current(self) -> bool:
+        """The weights are still the ones this kernel copied: no in-place write to any of
+        them since (``net.parameters()`` itself would cost ~30 us a call: the tensors are
+        kept). A parameter *replaced* by a new tensor is not seen; the model never does that.
+        """
+        return all(t._version == v for t, v in zip(self._params, self._versions, strict=True))
+
+    def __call__(self, window_sensor: np.ndarray) -> np.ndarray:
+        np.multiply(window_sensor, self._inv_scale, out=self._first)
+        for cols, w, bias, out, relu_out in self._layers:
+            np.matmul(cols, w, out=out)
+            out += bias
+            np.maximum(out, 0.0, out=relu_out)
+        z = self._head @ self._last.reshape(-1)
+        z += self._head_bias
+        z -= z.max()  # softmax
+        np.exp(z, out=z)
+        z /= z.sum()
+        return z.astype(np.float64)
 
 
 def default_model_path() -> Path:

@@ -125,10 +125,34 @@ def test_the_shipped_model_loads_with_its_provenance() -> None:
     assert Gesture.TAP.value in h.accuracy["test_recall"]
 
 
-def test_one_window_fast_path_gives_the_same_probabilities_bit_for_bit() -> None:
+def test_one_window_fast_path_gives_the_network_s_probabilities() -> None:
+    """predict_window (numpy) and predict_proba (torch) are one network to float32 rounding,
+    over windows from noise to a 40 N push."""
     model = load_default_detector_model()
-    x = np.random.default_rng(12).normal(0.0, 2.0, (5, 300, 3)).astype(np.float32)
-    for window in x:
-        assert np.array_equal(model.predict_window(window), model.predict_proba(window[None])[0])
+    rng = np.random.default_rng(12)
+    scale = rng.uniform(0.05, 20.0, (40, 1, 1))
+    x = (rng.normal(0.0, 1.0, (40, 300, 3)) * scale).astype(np.float32)
+    x[:5] += np.linspace(0.0, 40.0, 300, dtype=np.float32)[:, None]
+    batch = model.predict_proba(x)
+    one = np.stack([model.predict_window(window) for window in x])
+    assert one.shape == (40, len(LABELS)) and one.dtype == np.float64
+    assert np.allclose(one, batch, rtol=0.0, atol=1e-5)
+    assert np.allclose(one.sum(axis=1), 1.0, atol=1e-6)
+    assert np.array_equal(one.argmax(axis=1), batch.argmax(axis=1))
     with pytest.raises(ParameterError):
         model.predict_window(x[0, :200])
+
+
+def test_one_window_fast_path_sees_new_weights() -> None:
+    """The numpy kernel copies the weights: after a training step or a state-dict load,
+    predict_window must use the new ones, never the stale copy."""
+    model = load_default_detector_model()
+    window = np.random.default_rng(3).normal(0.0, 3.0, (300, 3)).astype(np.float32)
+    before = model.predict_window(window)
+    with torch.no_grad():
+        model.net.head.bias += torch.tensor([-30.0, 0.0, 30.0, 0.0, 0.0])  # in place
+    after = model.predict_window(window)
+    assert not np.allclose(after, before, atol=1e-3)
+    assert np.allclose(after, model.predict_proba(window[None])[0], atol=1e-5)
+    model.net.load_state_dict(load_default_detector_model().net.state_dict())
+    assert np.allclose(model.predict_window(window), before, atol=1e-6)

@@ -134,6 +134,8 @@ class SimWorld:
         self._kinematics = model.model.createData()
         self._q_rad = np.zeros(6)
         self._rotation = self._rotation_base_sensor
+        self._truth_key: tuple[Any, ...] | None = None
+        self._truth: dict[str, Any] = {}
 
     def _rotation_base_sensor(self) -> np.ndarray:
         """The sensor's (= flange's) orientation in the base frame (3, 3) at this cycle's q:
@@ -164,17 +166,25 @@ class SimWorld:
         elif self._touching:
             sim.clear_contact()
             self._touching = False
-        if sim.truth.object_taken:
+        st = sim.truth
+        if st.object_taken:
             person.object_taken()
-        record.truth = {
-            "grab_active": truth.grab_active,
-            "holding": truth.holding,
-            "take_start_s": truth.take_start_s,
-            "actions": list(truth.actions),
-            "object_attached": sim.truth.object_attached,
-            "object_taken": sim.truth.object_taken,
-            "object_dropped": sim.truth.object_dropped,
-        }
+        key = (truth, st.object_attached, st.object_taken, st.object_dropped)
+        if key != self._truth_key:  # most cycles: the same truth as the last one
+            self._truth_key = key
+            self._truth = {
+                "grab_active": truth.grab_active,
+                "holding": truth.holding,
+                "take_start_s": truth.take_start_s,
+                "actions": list(truth.actions),
+                "object_attached": st.object_attached,
+                "object_taken": st.object_taken,
+                "object_dropped": st.object_dropped,
+            }
+        # One dict while nothing changes (read-only for every reader: the recorder, the
+        # tracker, the tuner's observer): no new dict a cycle, and the writer's pickle of a
+        # batch stores it once.
+        record.truth = self._truth
 
 
 def drive(

@@ -214,6 +214,12 @@ class TakeDist:
     With ``p_pull`` they only pull, with ``p_pull_and_load`` they lift and pull, otherwise
     they only lift ``share`` of its weight. The pull points away from the robot, turned by
     ``pull_azimuth_deg`` about the vertical and raised by ``pull_elevation_deg``.
+
+    A lifter who still holds the object ``insist_after_s`` after the lift began tugs (with
+    ``p_insist``): a pull of ``insist_pull_n`` until the episode's end, as a person does whom
+    the giver does not let go. It is scripted, not a reaction: once the robot has let go the
+    person holds the object and a later tug changes nothing, so the scripted tug is the
+    reaction exactly, and the tuner's shared references stay exact.
     """
 
     delay_s: Dist = Dist(0.1, 0.8)  # grab to the take
@@ -225,9 +231,14 @@ class TakeDist:
     pull_duration_s: Dist = Dist(1.5, 4.0)
     pull_azimuth_deg: Dist = Dist(-30.0, 30.0)
     pull_elevation_deg: Dist = Dist(-15.0, 30.0)
+    p_insist: float = 0.9
+    insist_after_s: Dist = Dist(0.6, 1.5)
+    insist_pull_n: Dist = Dist(3.0, 10.0)
 
     def __post_init__(self) -> None:
-        _probability(self, "p_pull", "p_pull_and_load")
+        _probability(self, "p_pull", "p_pull_and_load", "p_insist")
+        _within(self, "insist_after_s", 0.05, 10.0, "s")
+        _within(self, "insist_pull_n", 0.5, 40.0, "N")
         if self.p_pull + self.p_pull_and_load > 1.0:
             raise FieldError("p_pull_and_load", self.p_pull_and_load, "p_pull + it <= 1")
         _within(self, "delay_s", 0.0, 10.0, "s")
@@ -420,6 +431,21 @@ def sample_mapping(population: Population, index: int, seed: int) -> dict[str, A
                 }
             )
         end_s = t + shape.release_window_s
+        # Drawn last, so that every earlier draw of a person is the same with or without it.
+        if lifts and not pulls and rng.random() < pop.take.p_insist:
+            t_tug = t + pop.take.insist_after_s.draw(rng)
+            if t_tug < end_s - 0.1:
+                az = math.radians(pop.take.pull_azimuth_deg.draw(rng))
+                el = math.radians(pop.take.pull_elevation_deg.draw(rng))
+                actions.append(
+                    {
+                        "at_s": _r(t_tug),
+                        "gesture": "pull",
+                        "force_n": pop.take.insist_pull_n.draw(rng),
+                        "direction": _unit(list(_turn(away, az, el))),
+                        "duration_s": _r(end_s - t_tug),
+                    }
+                )
     limit = shape.present_by_s + n_bumps * shape.bump_delay_s + end_s
     return {
         "name": f"{pop.name}-{seed}-{index:05d}",

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -54,6 +55,37 @@ def test_expectation_follows_the_ground_truth_rule() -> None:
     assert expects == {"released", "kept"}  # the population has both kinds of people
 
 
+def test_a_lifter_the_robot_holds_on_to_tugs_and_nothing_else_changes() -> None:
+    """With p_insist = 1 every lift-only taker pulls away from the robot insist_after_s
+    after the lift began, until the episode's end; with 0 nobody does, and every other
+    action and draw of each person is the same either way (the tug is drawn last)."""
+    take = POPULATION.take
+    always = replace(POPULATION, take=replace(take, p_insist=1.0))
+    never = replace(POPULATION, take=replace(take, p_insist=0.0))
+    tuggers = 0
+    for index in range(120):
+        a, b = sample_mapping(always, index, 5), sample_mapping(never, index, 5)
+        acts_a, acts_b = a["taker"]["actions"], b["taker"]["actions"]
+        assert a["time_limit_s"] == b["time_limit_s"] and acts_a[: len(acts_b)] == acts_b
+        gestures = [act["gesture"] for act in acts_b]
+        if "take_load" in gestures and "pull" not in gestures:
+            tug, lift = acts_a[-1], acts_b[-1]
+            assert len(acts_a) == len(acts_b) + 1 and tug["gesture"] == "pull"
+            after = tug["at_s"] - lift["at_s"]
+            assert take.insist_after_s.low - 1e-3 <= after <= take.insist_after_s.high + 1e-3
+            assert take.insist_pull_n.low <= tug["force_n"] <= take.insist_pull_n.high
+            away = [
+                c / math.hypot(*a["handover"]["position_m"][:2])
+                for c in a["handover"]["position_m"][:2]
+            ]
+            assert tug["direction"][0] * away[0] + tug["direction"][1] * away[1] > 0.5
+            tuggers += 1
+            sample_scenario(always, index, 5)  # a valid scenario: the pull is inside the grab
+        else:
+            assert acts_a == acts_b
+    assert tuggers > 30
+
+
 def test_population_draws_stay_in_bounds() -> None:
     import numpy as np
 
@@ -70,6 +102,8 @@ def test_population_draws_stay_in_bounds() -> None:
         ("[payload]\nmass_kg = { low = 0.5, high = 0.2 }\n", "payload.mass_kg.high"),
         ("[first]\np_tap = 0.5\np_touch = 0.4\np_slip = 0.3\n", "first.p_slip"),
         ("[leave]\np_no_show = 1.2\n", "leave.p_no_show"),
+        ("[take]\np_insist = 1.5\n", "take.p_insist"),
+        ("[take]\ninsist_after_s = { low = 0.0, high = 1.0 }\n", "take.insist_after_s"),
         ("[grab]\nforce = { low = 1.0, high = 2.0 }\n", "grab.force"),
         ('[timing]\nreach_s = { low = 0.4, high = 3.0, kind = "triangular" }\n', "mode"),
     ],

@@ -180,10 +180,15 @@ class GestureDetector:
         self._base = [0.0, 0.0, 0.0]
         self._torque = [0.0, 0.0, 0.0]
         self._base_torque = [0.0, 0.0, 0.0]
-        # Start deaf (a threshold of noise_k_on x contact_on_n) and learn the noise level.
-        self._noise_ms = self.config.contact_on_n**2  # [N^2]
-        self._on_n = self.config.contact_on_n
-        self._off_n = self.config.contact_off_n
+        # Start deaf (a threshold of noise_k_on x contact_on_n) and learn the noise level. The
+        # thresholds start from that noise estimate too: starting them at the bare floors
+        # (0.3 / 0.2 N) let a sensor noisier than 0.2 N keep its low-passed magnitude above
+        # the off threshold, so the noise was never learnt and the noise itself held a contact
+        # open for good (a simulated UR5e with 0.27-0.3 N of noise paused in transport for ever).
+        cfg = self.config
+        self._noise_ms = cfg.contact_on_n**2  # [N^2]
+        self._on_n = max(cfg.contact_on_n, cfg.noise_k_on * cfg.contact_on_n)
+        self._off_n = max(cfg.contact_off_n, cfg.noise_k_off * cfg.contact_on_n)
         self._gate = False
         self._above = 0
         self._below = 0

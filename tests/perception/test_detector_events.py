@@ -239,3 +239,24 @@ def test_a_known_zero_baseline_keeps_one_noisy_first_sample_from_looking_like_a_
     np.testing.assert_allclose(window[-1], [0.1, 0.2, 0.3], rtol=1e-6)
     with pytest.raises(DetectorInputError, match="baseline_n"):
         detector.reset(baseline_n=(0.0, math.nan, 0.0))
+
+
+def test_a_noisy_sensor_after_a_reset_opens_no_contact_and_learns_its_noise() -> None:
+    """A UR5e's wrist sensor with 0.28 N of noise per axis and a 0.3 N residual of the new load
+    model, right after the loop's reset: the gate must start deaf and learn this noise. Its
+    thresholds used to start at the bare floors (0.3 / 0.2 N): the noise's low-passed
+    magnitude then stayed above the off threshold, the noise was never learnt, and the noise
+    itself opened a contact that never ended (sampled takers froze in transport_paused)."""
+    torch.set_num_threads(1)
+    detector = GestureDetector.default()
+    for seed in range(3):
+        f = np.random.default_rng(seed).normal(0.0, 0.28, (1500, 3)) + (0.0, 0.3, 0.0)
+        detector.reset(baseline_n=(0.0, 0.0, 0.0))
+        assert run(detector, f) == []
+        assert not detector.in_contact
+    # A real push on that sensor is still found: 3 N for half a second.
+    f = np.random.default_rng(9).normal(0.0, 0.28, (2000, 3))
+    f[1500:1750] += (3.0, 0.0, 0.0)
+    detector.reset(baseline_n=(0.0, 0.0, 0.0))
+    onsets = [e for e in run(detector, f) if e.kind == "onset" and not e.revision]
+    assert len(onsets) == 1 and 3.0 <= onsets[0].t_s <= 3.1

@@ -419,32 +419,14 @@ def sample_mapping(population: Population, index: int, seed: int) -> dict[str, A
                 }
             )
         if pulls:
-            az = math.radians(pop.take.pull_azimuth_deg.draw(rng))
-            el = math.radians(pop.take.pull_elevation_deg.draw(rng))
-            actions.append(
-                {
-                    "at_s": _r(t),
-                    "gesture": "pull",
-                    "force_n": pop.take.pull_force_n.draw(rng),
-                    "direction": _unit(list(_turn(away, az, el))),
-                    "duration_s": pop.take.pull_duration_s.draw(rng),
-                }
-            )
+            actions.append(_pull(pop.take, rng, away, t, pop.take.pull_force_n))
         end_s = t + shape.release_window_s
         # Drawn last, so that every earlier draw of a person is the same with or without it.
         if lifts and not pulls and rng.random() < pop.take.p_insist:
             t_tug = t + pop.take.insist_after_s.draw(rng)
             if t_tug < end_s - 0.1:
-                az = math.radians(pop.take.pull_azimuth_deg.draw(rng))
-                el = math.radians(pop.take.pull_elevation_deg.draw(rng))
                 actions.append(
-                    {
-                        "at_s": _r(t_tug),
-                        "gesture": "pull",
-                        "force_n": pop.take.insist_pull_n.draw(rng),
-                        "direction": _unit(list(_turn(away, az, el))),
-                        "duration_s": _r(end_s - t_tug),
-                    }
+                    _pull(pop.take, rng, away, t_tug, pop.take.insist_pull_n, _r(end_s - t_tug))
                 )
     limit = shape.present_by_s + n_bumps * shape.bump_delay_s + end_s
     return {
@@ -472,6 +454,29 @@ def scenario_toml(mapping: dict[str, Any], comment: str = "") -> str:
         lines += ["", "[[taker.actions]]"]
         lines += [f"{k} = {to_toml_value(v)}" for k, v in action.items()]
     return "\n".join(lines) + "\n"
+
+
+def _pull(
+    take: TakeDist,
+    rng: np.random.Generator,
+    away: np.ndarray,
+    t_s: float,
+    force: Dist,
+    duration_s: float | None = None,
+) -> dict[str, Any]:
+    """A pull action at ``t_s`` away from the robot, turned by the take's azimuth and
+    elevation draws; drawn in this order: azimuth, elevation, force, then the duration
+    (``take.pull_duration_s``) unless ``duration_s`` is given."""
+    az = math.radians(take.pull_azimuth_deg.draw(rng))
+    el = math.radians(take.pull_elevation_deg.draw(rng))
+    force_n = force.draw(rng)
+    return {
+        "at_s": _r(t_s),
+        "gesture": "pull",
+        "force_n": force_n,
+        "direction": _unit(list(_turn(away, az, el))),
+        "duration_s": take.pull_duration_s.draw(rng) if duration_s is None else duration_s,
+    }
 
 
 def _turn(v: np.ndarray, azimuth_rad: float, elevation_rad: float) -> np.ndarray:

@@ -86,6 +86,9 @@ class HandoverChart(StateChart):
     contact_cleared = operating.transport_paused.to(
         operating.transport, on="resume_motion"
     ) | operating.retreat_paused.to(operating.retreat, on="resume_motion")
+    pause_timeout = operating.transport_paused.to(safe_hold) | operating.retreat_paused.to(
+        safe_hold
+    )
     arrived = (
         operating.transport.to(operating.present)
         | operating.approach.to(operating.present)
@@ -244,6 +247,12 @@ class HandoverChart(StateChart):
     def on_enter_verify(self) -> None:
         self._arm("verify", "load_remains", self.config.timeouts.verify_s)
 
+    def on_enter_transport_paused(self) -> None:
+        self._arm("transport_paused", "pause_timeout", self.config.timeouts.paused_s)
+
+    def on_enter_retreat_paused(self) -> None:
+        self._arm("retreat_paused", "pause_timeout", self.config.timeouts.paused_s)
+
     def on_enter_regrasp(self) -> None:
         self.gripper_closed_cmd = True
         self._arm("regrasp", "regrasp_timeout", self.config.timeouts.regrasp_s)
@@ -251,9 +260,11 @@ class HandoverChart(StateChart):
     def on_enter_done(self) -> None:
         self.outcome = "released" if self.object_released else "kept"
 
-    def on_enter_safe_hold(self) -> None:
-        self.outcome = "kept"
-        self.motions.append(Stop("safe hold: too many bumps"))
+    def on_enter_safe_hold(self, event: Any = None) -> None:
+        # Stopped and holding whatever it holds: after a handover the gripper is empty.
+        self.outcome = "released" if self.object_released else "kept"
+        why = "contact did not clear" if str(event) == "pause_timeout" else "too many bumps"
+        self.motions.append(Stop(f"safe hold: {why}"))
 
     def on_enter_fault(
         self, event: Any = None, reason: Any = None, error: BaseException | None = None

@@ -106,9 +106,12 @@ class Timeouts:
     release_s: float = 1.5  # [s] the gripper reports fully open within this
     verify_s: float = 1.0  # [s] the load must leave the sensor within this, else close again
     regrasp_s: float = 1.5  # [s] the gripper reports closed again within this, else fault
+    #: [s] a motion held for a contact that has not cleared within this ends in ``safe_hold``
+    #: (stopped, holding): an arm that starts moving again minutes later surprises people.
+    paused_s: float = 30.0
 
     def __post_init__(self) -> None:
-        _positive(self, "acquire_s", "present_s", "release_s", "verify_s", "regrasp_s")
+        _positive(self, "acquire_s", "present_s", "release_s", "verify_s", "regrasp_s", "paused_s")
 
 
 @dataclass(frozen=True, slots=True)

@@ -10,7 +10,7 @@ import pytest
 
 from behaviors.chart import Deadline, HandoverChart
 from behaviors.commands import Hold, MoveTo, Resume, Stop
-from behaviors.config import BumpConfig, ControllerConfig, CueConfig
+from behaviors.config import BumpConfig, ControllerConfig, CueConfig, Timeouts
 from behaviors.release_gate import GateVerdict
 
 HOME = (0.3, 0.1, 0.3)
@@ -101,16 +101,39 @@ def test_bump_holds_the_motion_and_contact_cleared_resumes_it(moving: str, pause
     assert motions == (Resume("contact ended"),)
 
 
-@pytest.mark.parametrize("moving", ["transport", "retreat"])
-def test_the_third_bump_in_one_motion_aborts_to_a_safe_hold(moving: str) -> None:
+@pytest.mark.parametrize(("moving", "outcome"), [("transport", "kept"), ("retreat", "released")])
+def test_the_third_bump_in_one_motion_aborts_to_a_safe_hold(moving: str, outcome: str) -> None:
     chart = chart_in(moving)
     for _ in range(2):
         send(chart, "bump")
         send(chart, "contact_cleared")
     motions, _ = send(chart, "bump")
     assert chart.state_id == "safe_hold" and chart.is_terminated
-    assert chart.outcome == "kept"
+    # This retreat follows a verified handover: what it holds is nothing.
+    assert chart.outcome == outcome
     assert motions == (Stop("safe hold: too many bumps"),)
+
+
+@pytest.mark.parametrize(("moving", "outcome"), [("transport", "kept"), ("retreat", "released")])
+def test_a_pause_whose_contact_never_clears_ends_in_a_safe_hold(moving: str, outcome: str) -> None:
+    config = ControllerConfig(timeouts=Timeouts(paused_s=12.0))
+    chart = chart_in(moving, config)
+    send(chart, "bump", t_s=50.0)
+    assert chart.deadline == Deadline(f"{moving}_paused", "pause_timeout", 62.0)
+    motions, _ = send(chart, "pause_timeout", t_s=62.0)
+    assert chart.state_id == "safe_hold" and chart.is_terminated
+    # After a handover the retreat's gripper is empty: the object was given, not kept.
+    assert chart.outcome == outcome
+    assert motions == (Stop("safe hold: contact did not clear"),)
+    assert chart.gripper_closed_cmd is (moving == "transport")
+
+
+def test_a_pause_that_clears_in_time_resumes_and_its_deadline_no_longer_applies() -> None:
+    chart = chart_in("transport")
+    send(chart, "bump", t_s=50.0)
+    send(chart, "contact_cleared", t_s=51.0)
+    assert chart.state_id == "transport"
+    assert chart.deadline is not None and chart.deadline.state == "transport_paused"
 
 
 def test_bump_limit_follows_the_configuration() -> None:

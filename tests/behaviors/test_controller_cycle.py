@@ -7,7 +7,7 @@ import pytest
 from behaviors_rig import HANDOVER_M, HOME_M, PAYLOAD_KG, Rig
 
 from behaviors.commands import Hold, MoveTo, Resume, Stop
-from behaviors.config import ControllerConfig
+from behaviors.config import ControllerConfig, Timeouts
 from perception.gestures import Gesture, GestureEvent
 
 
@@ -73,6 +73,19 @@ def test_contact_onset_during_transport_holds_then_resumes(make_rig: type[Rig]) 
     out = rig.run_until("transport")
     assert out.motions == (Resume("contact ended"),)
     assert out.t_s - last_contact_s == pytest.approx(0.5, abs=1e-9)
+
+
+def test_a_transport_held_for_a_contact_that_never_ends_stops_in_a_safe_hold(
+    make_rig: type[Rig],
+) -> None:
+    rig = make_rig(ControllerConfig(timeouts=Timeouts(paused_s=2.0)), motion_cycles=5000)
+    rig.run_until("transport")
+    paused = rig.onset(Gesture.TOUCH)  # and the person (or a stuck reading) never lets go
+    assert paused.state == "transport_paused"
+    out = rig.run_until("safe_hold", max_s=3.0)
+    assert out.t_s - paused.t_s == pytest.approx(2.0, abs=1e-9)
+    assert out.done and out.outcome == "kept"
+    assert out.gripper_closed is True and out.motion == Stop("safe hold: contact did not clear")
 
 
 def test_force_above_the_bump_level_is_a_bump(make_rig: type[Rig]) -> None:

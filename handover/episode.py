@@ -315,15 +315,16 @@ def build_loop(
 ) -> HandoverLoop:
     """The controller stack (controller, shipped detector, Ruckig limits) on ``backend``.
 
-    The detector's network runs on one thread: for a window this small, torch's intra-op
-    threads only add synchronisation, and the other core belongs to the simulator or the OS.
-    So does numpy's BLAS: its second thread spun after every network window, about 9 % of a
-    core in an episode, taken from the other tuning worker or the recorder's writer.
+    The detector's network runs in numpy, on one thread (torch, if something else imported
+    it, is held to one thread too): for a window this small, more threads only add
+    synchronisation, and the other core belongs to the simulator or the OS. Numpy's BLAS
+    too: its second thread spun after every network window, about 9 % of a core in an
+    episode, taken from the other tuning worker or the recorder's writer.
     """
-    import torch
     from threadpoolctl import threadpool_limits
 
-    torch.set_num_threads(1)
+    if "torch" in sys.modules:  # the detector itself runs without torch (numpy)
+        sys.modules["torch"].set_num_threads(1)
     threadpool_limits(limits=1)
     controller = HandoverController(config, home_position_m, handover_position_m)
     limits = MotionLimits(

@@ -31,8 +31,8 @@ from perception.models.detector_model import (
     Architecture,
     DetectorModel,
     DetectorModelHeader,
-    DetectorNet,
 )
+from perception.models.detector_net import DetectorNet
 from perception.recording import UNLABELLED, Recording
 
 Progress = Callable[[str], None]

@@ -35,14 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
     from perception.detector import GestureDetector
     from perception.gestures import LABELS
     from perception.io import read_recording
     from perception.models.detector_model import DetectorModel, load_default_detector_model
 
-    torch.set_num_threads(1)
     model = load_default_detector_model() if args.model is None else DetectorModel.load(args.model)
     recording = read_recording(args.input)
     if recording.frame != "sensor":

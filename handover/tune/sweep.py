@@ -222,9 +222,8 @@ _JOB: SweepJob | None = None
 def _init_worker(job: SweepJob) -> None:
     global _JOB
     _JOB = job
-    import torch
-
-    torch.set_num_threads(1)  # one process per core; more threads only contend
+    if "torch" in sys.modules:  # the episodes themselves never import it (numpy detector)
+        sys.modules["torch"].set_num_threads(1)  # one process per core; threads only contend
 
 
 def _worker_unit(unit: tuple[int | None, int]) -> list[EpisodeResult]:

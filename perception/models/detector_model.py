@@ -15,24 +15,36 @@ reads without running code::
 
 The JSON header holds the labels, sample rate, window and hop, the input normalisation, the
 architecture, the training data and seeds, and the measured accuracy (see docs/detector.md).
+
+Detecting needs no torch: :meth:`DetectorModel.load` reads the file with a restricted
+unpickler that knows only a tensor's rebuild, float storages and ``OrderedDict`` (what a
+``state_dict`` is made of; anything else falls back to ``torch.load(weights_only=True)``),
+and :meth:`DetectorModel.predict_window` runs in numpy. The torch module
+(:mod:`perception.models.detector_net`) is built on first use of :attr:`DetectorModel.net`
+(training, :meth:`DetectorModel.predict_proba`, saving).
 """
 
 from __future__ import annotations
 
+import collections
 import json
 import math
+import pickle
+import zipfile
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
-from torch import nn
-from torch.nn import functional as F
 
 from perception.errors import ModelFileError, ParameterError
 from perception.gestures import LABELS
+
+if TYPE_CHECKING:
+    import torch
+
+    from perception.models.detector_net import DetectorNet
 
 FORMAT = "haptic-handover/detector-model"
 VERSION = 1
@@ -57,30 +69,6 @@ class Architecture:
                 raise ParameterError(name, getattr(self, name), "all must be >= 1")
         if not 0.0 <= self.dropout < 1.0:
             raise ParameterError("dropout", self.dropout, "must be in [0, 1)")
-
-
-class DetectorNet(nn.Module):
-    """(B, C, W) normalised force (and torque) -> (B, n_labels) logits."""
-
-    def __init__(
-        self, arch: Architecture, window_samples: int, n_labels: int, in_channels: int = 3
-    ) -> None:
-        super().__init__()
-        self.convs = nn.ModuleList()
-        c_in, length = in_channels, window_samples
-        for c_out, k, s in zip(arch.channels, arch.kernels, arch.strides, strict=True):
-            self.convs.append(nn.Conv1d(c_in, c_out, k, stride=s, padding=k // 2))
-            c_in, length = c_out, (length + 2 * (k // 2) - k) // s + 1
-        self.dropout = arch.dropout
-        self.head = nn.Linear(c_in * length, n_labels)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        # Functional calls: a module call's hook machinery would double the per-window cost.
-        for module in self.convs:
-            conv = cast(nn.Conv1d, module)
-            x = F.relu(F.conv1d(x, conv.weight, conv.bias, conv.stride, conv.padding))  # type: ignore[arg-type]
-        x = F.dropout(x.flatten(1), self.dropout, self.training)
-        return F.linear(x, self.head.weight, self.head.bias)
 
 
 @dataclass(frozen=True)
@@ -122,10 +110,34 @@ class DetectorModelHeader:
         )
 
 
-class DetectorModel:
-    """A trained window classifier for :class:`perception.detector.GestureDetector`."""
+def state_shapes(header: DetectorModelHeader) -> dict[str, tuple[int, ...]]:
+    """The ``state_dict`` names and shapes of ``header``'s network (the torch module's)."""
+    arch = header.architecture
+    shapes: dict[str, tuple[int, ...]] = {}
+    c_in, length = header.input_channels, header.window_samples
+    for i, (c_out, k, s) in enumerate(zip(arch.channels, arch.kernels, arch.strides, strict=True)):
+        shapes[f"convs.{i}.weight"] = (c_out, c_in, k)
+        shapes[f"convs.{i}.bias"] = (c_out,)
+        c_in, length = c_out, (length + 2 * (k // 2) - k) // s + 1
+    shapes["head.weight"] = (len(header.labels), c_in * length)
+    shapes["head.bias"] = (len(header.labels),)
+    return shapes
 
-    def __init__(self, header: DetectorModelHeader, net: DetectorNet | None = None) -> None:
+
+class DetectorModel:
+    """A trained window classifier for :class:`perception.detector.GestureDetector`.
+
+    Holds its weights either as a torch module (``net``: training, batch inference) or, as
+    loaded from a file, as float32 arrays that the numpy window kernel runs without torch;
+    ``net`` is built from the arrays on first use, and from then on it is the weights.
+    """
+
+    def __init__(
+        self,
+        header: DetectorModelHeader,
+        net: DetectorNet | None = None,
+        state: dict[str, np.ndarray] | None = None,
+    ) -> None:
         if tuple(header.labels) != LABELS:
             raise ModelFileError(f"model labels {header.labels} differ from {LABELS}")
         c = header.input_channels
@@ -135,10 +147,50 @@ class DetectorModel:
         if scale.shape != (c,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
             raise ModelFileError(f"input_scale must be {c} positive numbers: {scale}")
         self.header = header
-        self.net = net or DetectorNet(header.architecture, header.window_samples, len(LABELS), c)
-        self.net.eval()
-        self._inv_scale = torch.from_numpy(1.0 / scale).view(1, c, 1)
+        self._inv_scale_np = (1.0 / scale).astype(np.float32)
+        self._net: DetectorNet | None = None
+        self._state: dict[str, np.ndarray] | None = None
+        if state is not None:
+            shapes = state_shapes(header)
+            got = {k: tuple(np.shape(v)) for k, v in state.items()}
+            wrong = [
+                f"{k} {got.get(k, 'missing')} (needs {shapes.get(k, 'none')})"
+                for k in sorted(set(shapes) | set(got))
+                if got.get(k) != shapes.get(k)
+            ]
+            if wrong:
+                raise ModelFileError(f"weights do not fit the architecture: {', '.join(wrong[:3])}")
+            self._state = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in state.items()}
+        elif net is not None:
+            self._net = net
+        else:
+            self._net = self._new_net()
+        if self._net is not None:
+            self._net.eval()
         self._kernel: _WindowKernel | None = None
+
+    def _new_net(self) -> DetectorNet:
+        from perception.models.detector_net import DetectorNet
+
+        h = self.header
+        return DetectorNet(h.architecture, h.window_samples, len(LABELS), h.input_channels)
+
+    @property
+    def net(self) -> DetectorNet:
+        """The torch module (imports torch; built from the loaded weights on first use)."""
+        if self._net is None:
+            import torch
+
+            assert self._state is not None
+            # Normal tensors even when first used under inference_mode: training steps need
+            # version counters (and so does the kernel's staleness check).
+            with torch.inference_mode(False):
+                net = self._new_net()
+                state = {k: torch.from_numpy(v.copy()) for k, v in self._state.items()}
+                net.load_state_dict(state)
+            net.eval()
+            self._net, self._state, self._kernel = net, None, None
+        return self._net
 
     @property
     def window_samples(self) -> int:
@@ -154,11 +206,16 @@ class DetectorModel:
 
     def logits(self, windows_sensor: torch.Tensor) -> torch.Tensor:
         """Logits (N, 5) for (N, W, C) windows [N, Nm] (keeps the autograd graph)."""
-        return self.net(windows_sensor.transpose(1, 2) * self._inv_scale)
+        import torch
+
+        inv_scale = torch.from_numpy(self._inv_scale_np).view(1, self.input_channels, 1)
+        return self.net(windows_sensor.transpose(1, 2) * inv_scale)
 
     def predict_proba(self, windows_sensor: np.ndarray) -> np.ndarray:
         """Return (N, 5) class probabilities (:data:`LABELS` order) of (N, W, C) windows of
         sensor-frame force [N] (C = 3) or force and torque [N, Nm] (C = 6)."""
+        import torch
+
         x = np.asarray(windows_sensor, dtype=np.float32)
         shape = (self.window_samples, self.input_channels)
         if x.ndim != 3 or x.shape[1:] != shape:
@@ -176,8 +233,9 @@ class DetectorModel:
         The network runs in numpy (:class:`_WindowKernel`): for one window torch's convolution
         costs ~290 us here, mostly per-call overhead around a 0.7 M multiply-add network, and
         im2col views with one small matrix product per layer ~130 us. The kernel copies the
-        weights; it is rebuilt whenever a parameter changed (``load_state_dict``, a training
-        step: torch counts in-place writes in ``Tensor._version``).
+        weights; with a torch module it is rebuilt whenever a parameter changed
+        (``load_state_dict``, a training step: torch counts in-place writes in
+        ``Tensor._version``).
         """
         if window_sensor.shape != (self.window_samples, self.input_channels):
             raise ParameterError(
@@ -187,11 +245,22 @@ class DetectorModel:
             )
         kernel = self._kernel
         if kernel is None or not kernel.current():
-            kernel = self._kernel = _WindowKernel(self.net, self.header)
+            kernel = self._kernel = self._build_kernel()
         return kernel(window_sensor)
+
+    def _build_kernel(self) -> _WindowKernel:
+        if self._net is None:
+            assert self._state is not None
+            return _WindowKernel(self.header, self._state)
+        params = tuple(self._net.parameters())
+        versions = tuple(t._version for t in params)
+        state = {k: v.detach().numpy() for k, v in self._net.state_dict().items()}
+        return _WindowKernel(self.header, state, params, versions)
 
     def save(self, path: str | Path) -> None:
         """Write the model file (weights and JSON header) to ``path``."""
+        import torch
+
         state = {k: v.detach().clone() for k, v in self.net.state_dict().items()}
         payload = {
             "format": FORMAT,
@@ -208,8 +277,17 @@ class DetectorModel:
         if not p.is_file():
             raise ModelFileError(f"{p}: no such model file")
         try:
-            payload = torch.load(p, map_location="cpu", weights_only=True)
-        except Exception as exc:  # torch raises many kinds for a damaged file
+            payload = _read_state_file(p)
+        except _Unsupported:  # a file this reader does not know: torch's own (restricted) one
+            import torch
+
+            try:
+                payload = torch.load(p, map_location="cpu", weights_only=True)
+            except Exception as exc:  # torch raises many kinds for a damaged file
+                raise ModelFileError(
+                    f"{p}: not a readable model file ({type(exc).__name__})"
+                ) from exc
+        except Exception as exc:  # zip, pickle and buffer errors of a damaged file
             raise ModelFileError(f"{p}: not a readable model file ({type(exc).__name__})") from exc
         if not isinstance(payload, dict) or payload.get("format") != FORMAT:
             raise ModelFileError(f"{p}: not a detector model file (format {FORMAT!r} expected)")
@@ -219,17 +297,106 @@ class DetectorModel:
             )
         try:
             header = DetectorModelHeader.from_json(str(payload["header"]))
-            model = cls(header)
-            model.net.load_state_dict(payload["state_dict"], strict=True)
-        except ModelFileError:
-            raise
+            state = {str(k): _as_array(v) for k, v in dict(payload["state_dict"]).items()}
+            model = cls(header, state=state)
         except Exception as exc:
             raise ModelFileError(f"{p}: corrupt model header or weights ({exc})") from exc
-        for name, tensor in model.net.state_dict().items():
-            if not torch.isfinite(tensor).all():
+        for name, array in state.items():
+            if not np.all(np.isfinite(array)):
                 raise ModelFileError(f"{p}: weights {name!r} are not finite")
-        model.net.eval()
         return model
+
+
+# -- reading a torch.save'd state without torch ---------------------------------------------
+
+
+class _Unsupported(Exception):
+    """The file holds something the restricted reader does not know (torch reads it)."""
+
+
+_STORAGE_DTYPES: dict[str, type[np.generic]] = {
+    "FloatStorage": np.float32,
+    "DoubleStorage": np.float64,
+}
+
+
+class _Storage:
+    """A ``torch.<dtype>Storage`` named in the pickle: only its dtype matters here."""
+
+    def __init__(self, dtype: type[np.generic]) -> None:
+        self.dtype = dtype
+
+
+def _rebuild_tensor_v2(
+    storage: np.ndarray,
+    offset: int,
+    size: tuple[int, ...],
+    stride: tuple[int, ...],
+    requires_grad: bool = False,
+    backward_hooks: Any = None,
+    metadata: Any = None,
+) -> np.ndarray:
+    """What ``torch._utils._rebuild_tensor_v2`` builds, as a numpy array (a copy)."""
+    del requires_grad, backward_hooks, metadata
+    itemsize = storage.itemsize
+    end = offset + sum((n - 1) * st for n, st in zip(size, stride, strict=True)) + 1
+    if offset < 0 or (math.prod(size) > 0 and end > storage.size):
+        raise pickle.UnpicklingError("a tensor reaches beyond its storage")
+    view = np.lib.stride_tricks.as_strided(
+        storage[offset:], shape=tuple(size), strides=tuple(st * itemsize for st in stride)
+    )
+    return np.array(view)
+
+
+class _StateUnpickler(pickle.Unpickler):
+    """Only what a ``state_dict`` in a plain dict is made of; anything else is
+    :class:`_Unsupported` (never imported, never called)."""
+
+    def __init__(self, file: Any, archive: zipfile.ZipFile, prefix: str, little: bool) -> None:
+        super().__init__(file)
+        self._archive, self._prefix, self._little = archive, prefix, little
+
+    def find_class(self, module: str, name: str) -> Any:
+        if (module, name) == ("torch._utils", "_rebuild_tensor_v2"):
+            return _rebuild_tensor_v2
+        if (module, name) == ("collections", "OrderedDict"):
+            return collections.OrderedDict
+        if module == "torch" and name in _STORAGE_DTYPES:
+            return _Storage(_STORAGE_DTYPES[name])
+        raise _Unsupported(f"{module}.{name}")
+
+    def persistent_load(self, pid: Any) -> np.ndarray:
+        if not (isinstance(pid, tuple) and len(pid) == 5 and pid[0] == "storage"):
+            raise _Unsupported(f"persistent id {pid!r}")
+        storage_type, key, _location, numel = pid[1:]
+        if not isinstance(storage_type, _Storage):
+            raise _Unsupported(f"storage {storage_type!r}")
+        dtype = np.dtype(storage_type.dtype).newbyteorder("<" if self._little else ">")
+        data = self._archive.read(f"{self._prefix}/data/{key}")
+        array = np.frombuffer(data, dtype=dtype, count=int(numel))
+        return array.astype(array.dtype.newbyteorder("="))
+
+
+def _read_state_file(path: Path) -> Any:
+    """The object a ``torch.save`` zip file holds, tensors as numpy arrays."""
+    if not zipfile.is_zipfile(path):
+        raise _Unsupported("not a zip archive (an old torch format)")
+    with zipfile.ZipFile(path) as archive:
+        pickles = [n for n in archive.namelist() if n.endswith("/data.pkl")]
+        if len(pickles) != 1:
+            raise pickle.UnpicklingError("no single data.pkl in the archive")
+        prefix = pickles[0][: -len("/data.pkl")]
+        names = set(archive.namelist())
+        order = f"{prefix}/byteorder"
+        little = archive.read(order).decode().strip() != "big" if order in names else True
+        with archive.open(pickles[0]) as file:
+            return _StateUnpickler(file, archive, prefix, little).load()
+
+
+def _as_array(value: Any) -> np.ndarray:
+    if isinstance(value, np.ndarray):
+        return value
+    return np.asarray(value.detach().cpu().numpy())  # a tensor from torch.load
 
 
 class _WindowKernel:
@@ -242,20 +409,26 @@ class _WindowKernel:
     weights are permuted to the time-major flattening.
     """
 
-    def __init__(self, net: DetectorNet, header: DetectorModelHeader) -> None:
-        self._params = tuple(net.parameters())
-        self._versions = tuple(t._version for t in self._params)
+    def __init__(
+        self,
+        header: DetectorModelHeader,
+        state: dict[str, np.ndarray],
+        params: tuple[Any, ...] = (),
+        versions: tuple[int, ...] = (),
+    ) -> None:
+        self._params = params
+        self._versions = versions
         length = header.window_samples
         self._inv_scale = (1.0 / np.asarray(header.input_scale, dtype=np.float32))[None, :]
-        convs = [cast(nn.Conv1d, m) for m in net.convs]
+        arch = header.architecture
         c_out = header.input_channels
         # Per layer: its padded time-major input (L + 2p, C_in) and the strided view of it.
         padded: list[np.ndarray] = []
         views: list[np.ndarray] = []
         lengths = [length]
-        for conv in convs:
-            c_out, c_in, k = conv.weight.shape
-            s, p = int(conv.stride[0]), int(conv.padding[0])
+        for i, (s, k) in enumerate(zip(arch.strides, arch.kernels, strict=True)):
+            c_out, c_in, _ = state[f"convs.{i}.weight"].shape
+            p = k // 2
             l_out = (length + 2 * p - k) // s + 1
             buf = np.zeros((length + 2 * p, c_in), dtype=np.float32)
             row, col = buf.strides
@@ -267,32 +440,30 @@ class _WindowKernel:
             )
             length = l_out
             lengths.append(length)
+        n_layers = len(arch.strides)
         self._first = padded[0]
         self._layers: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
-        for i, conv in enumerate(convs):
-            weight = conv.weight.detach().numpy()  # (C_out, C_in, k)
+        for i in range(n_layers):
+            weight = np.asarray(state[f"convs.{i}.weight"], dtype=np.float32)  # (C_out, C_in, k)
             n_out, n_in, k = weight.shape
             w = np.ascontiguousarray(weight.transpose(2, 1, 0).reshape(k * n_in, n_out))
-            bias = (
-                conv.bias.detach().numpy().copy()
-                if conv.bias is not None
-                else np.zeros(n_out, dtype=np.float32)
-            )
+            bias = np.array(state[f"convs.{i}.bias"], dtype=np.float32)
             out = np.empty((lengths[i + 1], n_out), dtype=np.float32)
-            relu_out = padded[i + 1] if i + 1 < len(convs) else out  # the next layer's input
+            relu_out = padded[i + 1] if i + 1 < n_layers else out  # the next layer's input
             self._layers.append((views[i], w, bias, out, relu_out))
-        head = net.head.weight.detach().numpy()  # (n_labels, C * L), channel-major
+        head = np.asarray(state["head.weight"], dtype=np.float32)  # (n_labels, C * L)
         n = head.shape[0]
         self._head = np.ascontiguousarray(
             head.reshape(n, c_out, length).transpose(0, 2, 1).reshape(n, length * c_out)
         )
-        self._head_bias = net.head.bias.detach().numpy().copy()
+        self._head_bias = np.array(state["head.bias"], dtype=np.float32)
         self._last = self._layers[-1][4]
 
     def current(self) -> bool:
         """The weights are still the ones this kernel copied: no in-place write to any of
-        them since (``net.parameters()`` itself would cost ~30 us a call: the tensors are
-        kept). A parameter *replaced* by a new tensor is not seen; the model never does that.
+        the torch module's parameters since (``net.parameters()`` itself would cost ~30 us a
+        call: the tensors are kept). A parameter *replaced* by a new tensor is not seen; the
+        model never does that. Weights loaded as arrays never change: always current.
         """
         return all(t._version == v for t, v in zip(self._params, self._versions, strict=True))
 
@@ -322,4 +493,4 @@ def load_default_detector_model() -> DetectorModel:
 
 def n_parameters(model: DetectorModel) -> int:
     """Return the number of trainable weights of ``model``."""
-    return int(sum(math.prod(p.shape) for p in model.net.parameters()))
+    return int(sum(math.prod(shape) for shape in state_shapes(model.header).values()))

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +18,8 @@ from perception.models.detector_model import (
     Architecture,
     DetectorModel,
     DetectorModelHeader,
+    _read_state_file,
+    default_model_path,
     load_default_detector_model,
 )
 from perception.recording import Recording, events_from_labels
@@ -156,3 +161,52 @@ def test_one_window_fast_path_sees_new_weights() -> None:
     assert np.allclose(after, model.predict_proba(window[None])[0], atol=1e-5)
     model.net.load_state_dict(load_default_detector_model().net.state_dict())
     assert np.allclose(model.predict_window(window), before, atol=1e-6)
+
+
+def test_the_torch_free_reader_reads_exactly_what_torch_load_reads() -> None:
+    path = default_model_path()
+    ours = _read_state_file(path)
+    theirs = torch.load(path, map_location="cpu", weights_only=True)
+    assert ours["header"] == theirs["header"] and ours["format"] == theirs["format"]
+    assert list(ours["state_dict"]) == list(theirs["state_dict"])
+    for name, tensor in theirs["state_dict"].items():
+        array = ours["state_dict"][name]
+        assert array.dtype == np.float32 and array.shape == tuple(tensor.shape), name
+        assert np.array_equal(array, tensor.numpy()), name
+
+
+def test_a_file_holding_any_other_object_runs_no_code_and_is_refused(tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+
+    class Payload:
+        def __reduce__(self) -> tuple[object, tuple[str]]:
+            return (os.system, (f"touch {marker}",))
+
+    path = tmp_path / "evil.pt"
+    torch.save({"format": "haptic-handover/detector-model", "version": 1, "x": Payload()}, path)
+    with pytest.raises(ModelFileError, match="not a readable model file"):
+        DetectorModel.load(path)
+    assert not marker.exists()
+
+
+def test_detecting_with_the_shipped_model_never_imports_torch() -> None:
+    code = (
+        "import sys, numpy as np\n"
+        "from perception.detector import GestureDetector\n"
+        "d = GestureDetector.default()\n"
+        "w = np.random.default_rng(0).normal(0, 2, (300, 3)).astype(np.float32)\n"
+        "p = d.model.predict_window(w)\n"
+        "for i in range(50): d.push(i * 0.002, [0.0, 0.0, 5.0 if i > 20 else 0.0])\n"
+        "assert abs(p.sum() - 1) < 1e-5\n"
+        "print('torch' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_a_model_read_without_torch_predicts_as_its_torch_module() -> None:
+    model = load_default_detector_model()
+    window = np.random.default_rng(8).normal(0.0, 3.0, (300, 3)).astype(np.float32)
+    from_arrays = model.predict_window(window)
+    assert np.allclose(from_arrays, model.predict_proba(window[None])[0], atol=1e-6)
+    assert np.array_equal(model.predict_window(window), from_arrays)  # now via model.net

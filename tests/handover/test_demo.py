@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from behaviors.config import ControllerConfig, Timeouts
 from handover.cli import main
 from handover.episode import EpisodeOptions, run_episode
 from handover.world.scenario import load_scenario, shipped_scenarios
@@ -85,3 +86,24 @@ def test_real_backend_config_is_checked_before_connecting(
     code = main(["demo", "--backend", "ur", "--robot-ip", "192.0.2.1", "--ur-config", str(ur)])
     assert code == 2
     assert "ur.servo_gain" in capsys.readouterr().err
+
+
+def test_a_hand_that_never_lets_go_of_the_moving_arm_ends_in_a_safe_hold(tmp_path: Path) -> None:
+    scenario = tmp_path / "held_arm.toml"
+    scenario.write_text(
+        'name = "held_arm"\nseed = 3\ntime_limit_s = 15.0\nexpect = "kept"\n'
+        "[payload]\nmass_kg = 0.5\ncom_m = [0.0, 0.0, 0.06]\n"
+        "[handover]\nposition_m = [0.45, -0.35, 0.35]\n"
+        '[[taker.actions]]\nphase = "transport"\nat_s = 0.5\ngesture = "touch"\n'
+        "force_n = 6.0\ndirection = [0.0, 1.0, 0.0]\nduration_s = 20.0\n"
+    )
+    config = ControllerConfig(timeouts=Timeouts(paused_s=2.0))
+    summary = run_episode(
+        load_scenario(scenario), EpisodeOptions(controller=config, write=False, progress=False)
+    )
+    states = [s["state"] for s in summary["states"]]
+    assert "transport_paused" in states and states[-1] == "safe_hold", states
+    paused = next(s["t"] for s in summary["states"] if s["state"] == "transport_paused")
+    held = next(s["t"] for s in summary["states"] if s["state"] == "safe_hold")
+    assert held - paused == pytest.approx(2.0, abs=0.01)
+    assert summary["outcome"] == "kept" and summary["t_released"] is None

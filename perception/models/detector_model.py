@@ -110,6 +110,16 @@ class DetectorModelHeader:
         )
 
 
+def conv_padding(kernel: int) -> int:
+    """Zero padding on each side of a layer's input: ``kernel // 2`` ("same" for odd kernels)."""
+    return kernel // 2
+
+
+def conv_output_length(length: int, kernel: int, stride: int) -> int:
+    """Samples out of a convolution layer of ``length`` samples in (its padding included)."""
+    return (length + 2 * conv_padding(kernel) - kernel) // stride + 1
+
+
 def state_shapes(header: DetectorModelHeader) -> dict[str, tuple[int, ...]]:
     """The ``state_dict`` names and shapes of ``header``'s network (the torch module's)."""
     arch = header.architecture
@@ -118,7 +128,7 @@ def state_shapes(header: DetectorModelHeader) -> dict[str, tuple[int, ...]]:
     for i, (c_out, k, s) in enumerate(zip(arch.channels, arch.kernels, arch.strides, strict=True)):
         shapes[f"convs.{i}.weight"] = (c_out, c_in, k)
         shapes[f"convs.{i}.bias"] = (c_out,)
-        c_in, length = c_out, (length + 2 * (k // 2) - k) // s + 1
+        c_in, length = c_out, conv_output_length(length, k, s)
     shapes["head.weight"] = (len(header.labels), c_in * length)
     shapes["head.bias"] = (len(header.labels),)
     return shapes
@@ -428,8 +438,8 @@ class _WindowKernel:
         lengths = [length]
         for i, (s, k) in enumerate(zip(arch.strides, arch.kernels, strict=True)):
             c_out, c_in, _ = state[f"convs.{i}.weight"].shape
-            p = k // 2
-            l_out = (length + 2 * p - k) // s + 1
+            p = conv_padding(k)
+            l_out = conv_output_length(length, k, s)
             buf = np.zeros((length + 2 * p, c_in), dtype=np.float32)
             row, col = buf.strides
             padded.append(buf[p : p + length])

@@ -13,7 +13,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from perception.models.detector_model import Architecture
+from perception.models.detector_model import Architecture, conv_output_length, conv_padding
 
 
 class DetectorNet(nn.Module):
@@ -26,8 +26,8 @@ class DetectorNet(nn.Module):
         self.convs = nn.ModuleList()
         c_in, length = in_channels, window_samples
         for c_out, k, s in zip(arch.channels, arch.kernels, arch.strides, strict=True):
-            self.convs.append(nn.Conv1d(c_in, c_out, k, stride=s, padding=k // 2))
-            c_in, length = c_out, (length + 2 * (k // 2) - k) // s + 1
+            self.convs.append(nn.Conv1d(c_in, c_out, k, stride=s, padding=conv_padding(k)))
+            c_in, length = c_out, conv_output_length(length, k, s)
         self.dropout = arch.dropout
         self.head = nn.Linear(c_in * length, n_labels)
 

@@ -9,7 +9,6 @@ installed (or shipped with a ``runtime_env``). Ray is imported only here, only w
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable
 from types import ModuleType
 from typing import Any
@@ -30,8 +29,6 @@ def require_ray() -> ModuleType:
 
 
 def _ray_task(job: SweepJob, candidate: int | None, index: int) -> list[EpisodeResult]:
-    if "torch" in sys.modules:  # as in the local workers (the episodes do not import it)
-        sys.modules["torch"].set_num_threads(1)
     return run_unit(job, (candidate, index))
 
 

@@ -221,9 +221,7 @@ _JOB: SweepJob | None = None
 
 def _init_worker(job: SweepJob) -> None:
     global _JOB
-    _JOB = job
-    if "torch" in sys.modules:  # the episodes themselves never import it (numpy detector)
-        sys.modules["torch"].set_num_threads(1)  # one process per core; threads only contend
+    _JOB = job  # threads: each episode's build_loop holds numpy's BLAS (and torch) to one
 
 
 def _worker_unit(unit: tuple[int | None, int]) -> list[EpisodeResult]:

@@ -21,6 +21,7 @@ Usage: ``python benchmarks/bench_detector.py [--minutes M] [--quiet-minutes Q]``
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -193,7 +194,13 @@ def arm_false_onsets(detector: GestureDetector, seed: int, minutes: float) -> tu
 
 
 def pct(values: list[float], q: float) -> float:
-    return float(np.percentile(np.asarray(values), q)) if values else float("nan")
+    """The q-th percentile; never-found gestures count as infinitely late ("inf", not the
+    NaN that interpolating between two infinities gives)."""
+    if not values:
+        return float("nan")
+    with np.errstate(invalid="ignore"):  # inf - inf between two never-found gestures
+        result = float(np.percentile(np.asarray(values), q))
+    return float("inf") if math.isnan(result) else result
 
 
 def main() -> None:

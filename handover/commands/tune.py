@@ -46,7 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="candidate values TOML (keys min_load_share, min_pull_n, dwell_s, grace_s, "
         "min_lift_n: "
-        "arrays); default: the built-in 2x2x2x2x2 grid (32 candidates)",
+        "arrays); default: the built-in 2x2x2x2x2 grid (32 candidates); the shipped "
+        "controller.toml's own thresholds join as one more candidate when not in the grid",
     )
     parser.add_argument(
         "--json", action="store_true", help="print the results as one JSON object on stdout"
@@ -99,12 +100,13 @@ def run(args: argparse.Namespace) -> int:
         default_workers,
         load_grid,
         run_local,
+        with_current,
     )
 
     population = load_population(args.population)
     base = load_controller_config(None)
     grid = load_grid(args.grid, base) if args.grid else SearchGrid()
-    candidates = tuple(grid.candidates())
+    candidates, current = with_current(grid.candidates(), base)
     job = SweepJob(population, base, candidates, args.episodes, args.seed, exact=args.exact)
     out_dir: Path = args.out or Path("runs") / f"tune-{args.seed}"
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -142,24 +144,28 @@ def run(args: argparse.Namespace) -> int:
         config_toml(recommended.thresholds.apply(base), header)
     )
     failures = write_failures(out_dir, population, args.seed, metrics, base, results)
-    plot_pareto(metrics, front, chosen, out_dir / "pareto.png")
+    plot_pareto(metrics, front, chosen, out_dir / "pareto.png", current)
     (out_dir / "report.md").write_text(
-        report_markdown(metrics, chosen, front, population, args.seed, failures)
+        report_markdown(metrics, chosen, front, population, args.seed, failures, current)
     )
     payload = {
         "candidates": [m.as_json() for m in metrics],
         "recommended": recommended.as_json(),
+        "current": metrics[current].as_json(),
         "episodes": args.episodes,
     }
     if args.json:
         sys.stdout.write(json.dumps(payload) + "\n")
     else:
-        r = recommended
+        for name, i in (("recommended", chosen), ("current", current)):
+            r = metrics[i]
+            sys.stderr.write(
+                f"{name} c{i:02d}: {r.thresholds.label()}\n"
+                f"  drop {r.drop_rate:.2%}  false release {r.false_release_rate:.2%}  "
+                f"kept {r.kept_rate:.2%}  latency p50 {_ms(r.latency_p50_s)} "
+                f"p95 {_ms(r.latency_p95_s)}  tug p50 {_ms(r.tug_p50_s)}\n"
+            )
         sys.stderr.write(
-            f"recommended c{chosen:02d}: {r.thresholds.label()}\n"
-            f"  drop {r.drop_rate:.2%}  false release {r.false_release_rate:.2%}  "
-            f"kept {r.kept_rate:.2%}  latency p50 {_ms(r.latency_p50_s)} "
-            f"p95 {_ms(r.latency_p95_s)}  tug p50 {_ms(r.tug_p50_s)}\n"
             f"  {out_dir}/controller.toml, report.md, pareto.png, "
             f"{sum(failures.values())} failing episodes in failures/\n"
         )

@@ -69,8 +69,15 @@ def write_failures(
     return counts
 
 
-def plot_pareto(metrics: list[CandidateMetrics], front: list[int], chosen: int, path: Path) -> None:
-    """Unsafe and kept episodes against release latency, one point per candidate (PNG)."""
+def plot_pareto(
+    metrics: list[CandidateMetrics],
+    front: list[int],
+    chosen: int,
+    path: Path,
+    current: int | None = None,
+) -> None:
+    """Unsafe and kept episodes against release latency, one point per candidate (PNG);
+    a star for the recommendation, a diamond for ``current`` (the configuration run now)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -108,6 +115,19 @@ def plot_pareto(metrics: list[CandidateMetrics], front: list[int], chosen: int, 
             edgecolors="black",
             zorder=4,
             label=f"recommended c{chosen:02d}: {rec.thresholds.label()}",
+        )
+    cur = metrics[current] if current is not None else None
+    if cur is not None and cur.latency_p50_s is not None:
+        ax.scatter(
+            [cur.latency_p50_s * 1000],
+            [(cur.unsafe + cur.kept) / n * 100],
+            marker="D",
+            s=110,
+            facecolors="none",
+            edgecolors="black",
+            linewidths=1.8,
+            zorder=5,
+            label=f"current c{current:02d} (controller.toml): {cur.thresholds.label()}",
         )
     ax.scatter([], [], color="tab:blue", label="no drop or false release")
     ax.scatter([], [], color="tab:red", label="some drops or false releases")

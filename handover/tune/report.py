@@ -143,8 +143,10 @@ def report_markdown(
     population: Population,
     seed: int,
     failure_counts: dict[int, int],
+    current: int | None = None,
 ) -> str:
-    """``report.md``: what was swept, the table, the choice and why, where the failures are."""
+    """``report.md``: what was swept, the table, the choice and why, where the failures are;
+    ``current``: the candidate that is the configuration run now (its own section)."""
     rec = metrics[chosen]
     n = rec.episodes
     lines = [
@@ -164,6 +166,7 @@ def report_markdown(
         f"median {_ms(rec.latency_p50_s)} / p95 {_ms(rec.latency_p95_s)}, tug time median "
         f"{_ms(rec.tug_p50_s)}; {rec.failures} failing episodes ({rec.faults} faults).",
         "",
+        *_current_section(metrics, chosen, current),
         "## Candidates",
         "",
         "Rates are shares of all episodes. Pareto: no other candidate is at least as good on "
@@ -175,7 +178,9 @@ def report_markdown(
     ]
     for i, m in enumerate(metrics):
         t = m.thresholds
-        mark = "recommended" if i == chosen else ("yes" if i in front else "")
+        marks = ["recommended" if i == chosen else ("yes" if i in front else "")]
+        marks += ["current"] if i == current else []
+        mark = ", ".join(m for m in marks if m)
         lines.append(
             f"| c{i:02d} | {t.min_load_share:g} | {t.min_pull_n:g} | {t.dwell_s * 1000:g} "
             f"| {t.grace_s * 1000:g} | {t.min_lift_n:g} | {_pct(m.drop_rate)} "
@@ -201,6 +206,28 @@ def report_markdown(
         "",
     ]
     return "\n".join(lines)
+
+
+def _current_section(
+    metrics: list[CandidateMetrics], chosen: int, current: int | None
+) -> list[str]:
+    """The configuration run now (the shipped ``controller.toml``) against the recommendation."""
+    if current is None:
+        return []
+    cur, rec = metrics[current], metrics[chosen]
+    lines = ["## The configuration run now", ""]
+    if current == chosen:
+        lines.append(f"c{current:02d}, {cur.thresholds.label()}, is the recommendation.")
+    else:
+        lines.append(
+            f"c{current:02d}, {cur.thresholds.label()} (the shipped `controller.toml`): drop "
+            f"rate {_pct(cur.drop_rate)}, false-release rate {_pct(cur.false_release_rate)}, "
+            f"kept rate {_pct(cur.kept_rate)}, release latency median "
+            f"{_ms(cur.latency_p50_s)} / p95 {_ms(cur.latency_p95_s)}: {cur.unsafe} unsafe "
+            f"episodes against the recommendation's {rec.unsafe}, {cur.kept} kept against "
+            f"{rec.kept}."
+        )
+    return [*lines, ""]
 
 
 def _why(metrics: list[CandidateMetrics], chosen: int) -> str:

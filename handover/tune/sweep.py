@@ -115,6 +115,19 @@ class SearchGrid:
         ]
 
 
+def with_current(
+    candidates: list[Thresholds], base: ControllerConfig
+) -> tuple[tuple[Thresholds, ...], int]:
+    """The candidates plus ``base``'s own thresholds (last, when the grid does not hold them),
+    and the index of ``base``'s: every sweep also measures the configuration run now, so a
+    report can say what it does against the recommendation (the cost is per taker, not per
+    candidate: one more candidate costs almost nothing)."""
+    current = Thresholds.of(base)
+    if current in candidates:
+        return tuple(candidates), candidates.index(current)
+    return (*candidates, current), len(candidates)
+
+
 def load_grid(path: Path, base: ControllerConfig) -> SearchGrid:
     """The candidate grid of a ``--grid`` file; a dimension the file leaves out keeps
     ``base``'s single value (a four-key file from before ``min_lift_n`` was tuned means the

@@ -15,7 +15,15 @@ from handover.cli import main
 from handover.config import load_dataclass
 from handover.episode import load_controller_config
 from handover.tune.population import load_population
-from handover.tune.sweep import EpisodeResult, SweepJob, load_grid, run_local
+from handover.tune.sweep import (
+    EpisodeResult,
+    SearchGrid,
+    SweepJob,
+    Thresholds,
+    load_grid,
+    run_local,
+    with_current,
+)
 
 #: Cooperative people only: they grab soon and take 60-90 % of the weight.
 TINY_POPULATION = """
@@ -42,11 +50,12 @@ p_no_show = 0.0
 [bump]
 p_bump = 0.0
 """
-#: Two settings: the shipped gate, and one that waits longer than the episode lasts.
+#: Two settings: the shipped gate (so no third "current" candidate joins), and one that
+#: waits longer than the episode lasts.
 GRID = """
-min_load_share = [0.3]
+min_load_share = [0.25]
 min_pull_n = [3.0]
-dwell_s = [0.06, 2.5]
+dwell_s = [0.05, 2.5]
 grace_s = [0.2]
 """
 EPISODES = 3
@@ -83,8 +92,9 @@ def _one_worker_results(root: Path) -> list[EpisodeResult]:
 def test_tuner_picks_the_clearly_better_setting(tuned: tuple[Path, dict, str]) -> None:
     root, payload, err = tuned
     assert payload["episodes"] == EPISODES
-    assert set(payload) == {"candidates", "recommended", "episodes"}
+    assert set(payload) == {"candidates", "recommended", "current", "episodes"}
     good, bad = payload["candidates"]
+    assert payload["current"] == good  # the shipped controller.toml's gate, measured too
     keys = {"thresholds", "drop_rate", "false_release_rate", "kept_rate"}
     keys |= {"latency_p50_s", "latency_p95_s", "tug_p50_s"}
     assert set(good) == set(bad) == keys
@@ -98,7 +108,9 @@ def test_tuner_picks_the_clearly_better_setting(tuned: tuple[Path, dict, str]) -
     assert config.gate.min_load_share == good["thresholds"]["min_load_share"]
     assert config.gestures.grace_s == good["thresholds"]["grace_s"]
     assert (root / "out" / "pareto.png").stat().st_size > 10_000
-    assert "dwell 60 ms" in (root / "out" / "report.md").read_text()
+    report = (root / "out" / "report.md").read_text()
+    assert "dwell 50 ms" in report
+    assert "## The configuration run now" in report and "is the recommendation" in report
     assert "tune: [" in err  # the progress bar went to stderr
 
 
@@ -155,7 +167,7 @@ def test_a_grid_file_without_a_dimension_keeps_the_shipped_value(tmp_path: Path)
     base = load_controller_config(None)
     (tmp_path / "grid.toml").write_text(GRID)  # four keys: no min_lift_n
     grid = load_grid(tmp_path / "grid.toml", base)
-    assert grid.min_lift_n == (base.gate.min_lift_n,) and grid.dwell_s == (0.06, 2.5)
+    assert grid.min_lift_n == (base.gate.min_lift_n,) and grid.dwell_s == (0.05, 2.5)
     (tmp_path / "lift.toml").write_text(GRID + "min_lift_n = [0.5, 0.8]\n")
     assert [c.min_lift_n for c in load_grid(tmp_path / "lift.toml", base).candidates()] == [
         0.5,
@@ -163,3 +175,48 @@ def test_a_grid_file_without_a_dimension_keeps_the_shipped_value(tmp_path: Path)
         0.5,
         0.8,
     ]
+
+
+def test_the_configuration_run_now_joins_the_candidates_once() -> None:
+    base = load_controller_config(None)
+    shipped = Thresholds.of(base)
+    grid = SearchGrid()  # brackets the shipped gate without containing it
+    assert shipped not in grid.candidates()
+    candidates, current = with_current(grid.candidates(), base)
+    assert len(candidates) == 33 and current == 32 and candidates[current] == shipped
+    assert list(candidates[:32]) == grid.candidates()  # the grid's indices are unchanged
+    inside = SearchGrid(
+        min_load_share=(shipped.min_load_share, 0.4),
+        min_pull_n=(shipped.min_pull_n,),
+        dwell_s=(shipped.dwell_s,),
+        grace_s=(shipped.grace_s,),
+        min_lift_n=(shipped.min_lift_n,),
+    )
+    assert with_current(inside.candidates(), base) == (tuple(inside.candidates()), 0)
+
+
+def test_the_report_sets_the_configuration_run_now_against_the_recommendation() -> None:
+    from handover.tune.report import candidate_metrics, recommend, report_markdown
+
+    def result(candidate: int, index: int, outcome: str, take: float, cmd: float) -> EpisodeResult:
+        return EpisodeResult(candidate, index, f"p{index}", "released", outcome, take, cmd,
+                             cmd + 0.2, cmd - take, None)  # fmt: skip
+
+    safe = Thresholds(0.4, 2.0, 0.08, 0.15, 2.0)
+    shipped = Thresholds.of(load_controller_config(None))
+    metrics = [
+        candidate_metrics(safe, [result(0, i, "released", 5.0, 5.4) for i in range(4)]),
+        # The shipped gate opens before the take for one of the four people: dropped.
+        candidate_metrics(
+            shipped,
+            [result(1, 0, "dropped", 5.0, 4.8)]
+            + [result(1, i, "released", 5.0, 5.2) for i in range(1, 4)],
+        ),
+    ]
+    chosen = recommend(metrics)
+    assert chosen == 0
+    text = report_markdown(metrics, chosen, [0, 1], load_population(None), 7, {}, current=1)
+    section = text.split("## The configuration run now")[1].split("##")[0]
+    assert "c01" in section and "drop rate 25.00 %" in section
+    assert "1 unsafe episodes against the recommendation's 0" in section
+    assert "| c01 |" in text and "yes, current |" in text

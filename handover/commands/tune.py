@@ -40,14 +40,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--seed", type=int, default=0, metavar="S", help="sampling seed (default %(default)s)"
     )
     parser.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="the controller configuration the candidates change and whose own thresholds are "
+        "measured as 'current' (default: sim_configs/controller.toml)",
+    )
+    parser.add_argument(
         "--grid",
         type=Path,
         default=None,
         metavar="FILE",
         help="candidate values TOML (keys min_load_share, min_pull_n, dwell_s, grace_s, "
         "min_lift_n: "
-        "arrays); default: the built-in 2x2x2x2x2 grid (32 candidates); the shipped "
-        "controller.toml's own thresholds join as one more candidate when not in the grid",
+        "arrays); default: the built-in 2x2x2x2x2 grid (32 candidates); the --config's own "
+        "thresholds join as one more candidate when not in the grid",
     )
     parser.add_argument(
         "--json", action="store_true", help="print the results as one JSON object on stdout"
@@ -104,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     population = load_population(args.population)
-    base = load_controller_config(None)
+    base = load_controller_config(args.config)
     grid = load_grid(args.grid, base) if args.grid else SearchGrid()
     candidates, current = with_current(grid.candidates(), base)
     job = SweepJob(population, base, candidates, args.episodes, args.seed, exact=args.exact)

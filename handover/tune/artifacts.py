@@ -127,7 +127,7 @@ def plot_pareto(
             edgecolors="black",
             linewidths=1.8,
             zorder=5,
-            label=f"current c{current:02d} (controller.toml): {cur.thresholds.label()}",
+            label=f"current c{current:02d} (swept from): {cur.thresholds.label()}",
         )
     ax.scatter([], [], color="tab:blue", label="no drop or false release")
     ax.scatter([], [], color="tab:red", label="some drops or false releases")

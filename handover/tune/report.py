@@ -211,7 +211,8 @@ def report_markdown(
 def _current_section(
     metrics: list[CandidateMetrics], chosen: int, current: int | None
 ) -> list[str]:
-    """The configuration run now (the shipped ``controller.toml``) against the recommendation."""
+    """The configuration run now (``--config``, else the shipped ``controller.toml``)
+    against the recommendation."""
     if current is None:
         return []
     cur, rec = metrics[current], metrics[chosen]
@@ -220,7 +221,7 @@ def _current_section(
         lines.append(f"c{current:02d}, {cur.thresholds.label()}, is the recommendation.")
     else:
         lines.append(
-            f"c{current:02d}, {cur.thresholds.label()} (the shipped `controller.toml`): drop "
+            f"c{current:02d}, {cur.thresholds.label()} (the configuration swept from): drop "
             f"rate {_pct(cur.drop_rate)}, false-release rate {_pct(cur.false_release_rate)}, "
             f"kept rate {_pct(cur.kept_rate)}, release latency median "
             f"{_ms(cur.latency_p50_s)} / p95 {_ms(cur.latency_p95_s)}: {cur.unsafe} unsafe "

@@ -220,3 +220,30 @@ def test_the_report_sets_the_configuration_run_now_against_the_recommendation() 
     assert "c01" in section and "drop rate 25.00 %" in section
     assert "1 unsafe episodes against the recommendation's 0" in section
     assert "| c01 |" in text and "yes, current |" in text
+
+
+def test_a_given_configuration_is_what_the_candidates_change_and_is_measured_as_current(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "tiny.toml").write_text(TINY_POPULATION)
+    (tmp_path / "grid.toml").write_text(GRID)
+    (tmp_path / "mine.toml").write_text("[gate]\ndwell_s = 0.1\nmin_lift_n = 1.5\n")
+    argv = [
+        "tune",
+        "--population",
+        str(tmp_path / "tiny.toml"),
+        "--grid",
+        str(tmp_path / "grid.toml"),
+    ]
+    argv += ["--config", str(tmp_path / "mine.toml"), "--episodes", "2", "--seed", str(SEED)]
+    argv += ["--workers", "1", "--json", "--out", str(tmp_path / "out")]
+    assert main(argv) == 0
+    payload = json.loads(capsys.readouterr().out)
+    # The grid's dimensions without a key take the given file's values (lift 1.5 N), and
+    # the file's own thresholds (dwell 0.1 s is not in the grid) join as a third candidate.
+    lifts = {c["thresholds"]["min_lift_n"] for c in payload["candidates"]}
+    assert lifts == {1.5} and len(payload["candidates"]) == 3
+    assert payload["current"] == payload["candidates"][2]
+    assert payload["current"]["thresholds"]["dwell_s"] == 0.1
+    written = load_dataclass(ControllerConfig, tmp_path / "out" / "controller.toml")
+    assert written.gate.min_lift_n == 1.5  # the recommendation applied to the given file

@@ -180,7 +180,7 @@ def report_markdown(
         t = m.thresholds
         marks = ["recommended" if i == chosen else ("yes" if i in front else "")]
         marks += ["current"] if i == current else []
-        mark = ", ".join(m for m in marks if m)
+        mark = ", ".join(word for word in marks if word)
         lines.append(
             f"| c{i:02d} | {t.min_load_share:g} | {t.min_pull_n:g} | {t.dwell_s * 1000:g} "
             f"| {t.grace_s * 1000:g} | {t.min_lift_n:g} | {_pct(m.drop_rate)} "

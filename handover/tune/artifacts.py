@@ -104,31 +104,24 @@ def plot_pareto(
         )
         points.append((x50, y, f"c{i:02d}"))
     _label_groups(ax, points)
-    rec = metrics[chosen]
-    if rec.latency_p50_s is not None:
-        ax.scatter(
-            [rec.latency_p50_s * 1000],
-            [(rec.unsafe + rec.kept) / n * 100],
-            marker="*",
-            s=320,
-            color="gold",
-            edgecolors="black",
-            zorder=4,
-            label=f"recommended c{chosen:02d}: {rec.thresholds.label()}",
-        )
-    cur = metrics[current] if current is not None else None
-    if cur is not None and cur.latency_p50_s is not None:
-        ax.scatter(
-            [cur.latency_p50_s * 1000],
-            [(cur.unsafe + cur.kept) / n * 100],
-            marker="D",
-            s=110,
-            facecolors="none",
-            edgecolors="black",
-            linewidths=1.8,
-            zorder=5,
-            label=f"current c{current:02d} (swept from): {cur.thresholds.label()}",
-        )
+    # Per marked candidate: its name and marker style (a star: recommended; a hollow
+    # diamond: the configuration swept from).
+    marks: list[tuple[int, str, dict[str, Any]]] = [
+        (chosen, "recommended", {"marker": "*", "s": 320, "color": "gold", "zorder": 4})
+    ]
+    if current is not None:
+        diamond = {"marker": "D", "s": 110, "facecolors": "none", "linewidths": 1.8, "zorder": 5}
+        marks.append((current, "current", diamond))
+    for i, name, style in marks:
+        m = metrics[i]
+        if m.latency_p50_s is not None:
+            ax.scatter(
+                [m.latency_p50_s * 1000],
+                [(m.unsafe + m.kept) / n * 100],
+                edgecolors="black",
+                label=f"{name} c{i:02d}: {m.thresholds.label()}",
+                **style,
+            )
     ax.scatter([], [], color="tab:blue", label="no drop or false release")
     ax.scatter([], [], color="tab:red", label="some drops or false releases")
     ax.scatter([], [], facecolors="none", edgecolors="grey", label="hollow: off the Pareto front")

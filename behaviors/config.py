@@ -78,6 +78,8 @@ class GateThresholds:
     dwell_s: float = 0.05  # [s] how long the condition must hold
     min_lift_n: float = 1.0  # [N] lift gained since the grab's onset, at least this much
     onset_lift_cap_n: float = 1.0  # [N] at most this much of the onset's lift is discounted
+    sensor_step_k: float = 4.0  # [1] a one-cycle change above k x its RMS is a sensor step
+    sensor_step_min_n: float = 0.5  # [N] ... and above this
 
     def __post_init__(self) -> None:
         _fraction(self, "min_load_share")
@@ -85,6 +87,8 @@ class GateThresholds:
         _non_negative(self, "min_lift_n")
         _non_negative(self, "dwell_s")
         _non_negative(self, "onset_lift_cap_n")
+        _non_negative(self, "sensor_step_k")
+        _positive(self, "sensor_step_min_n")
 
 
 @dataclass(frozen=True, slots=True)

@@ -28,6 +28,7 @@ from behaviors.release_gate import (
     GateInputs,
     GateVerdict,
     OnsetLift,
+    StepGuard,
     away_direction_xy,
     carried_force_n,
     gate_condition,
@@ -138,6 +139,10 @@ class HandoverController:
         self._safety = SafetyMonitor(config.safety)
         self._dwell = DwellTracker()
         self._onset_lift = OnsetLift()
+        gate = config.gate
+        # The held-mass estimate's per-cycle low-pass gain: the loop's estimator (20 ms at
+        # 500 Hz) unless the loop says otherwise (match_held_mass_filter).
+        self._steps = StepGuard(gate.sensor_step_k, gate.sensor_step_min_n, gain=0.1)
         self._contact_lapsed = True  # no contact since the onset lift was taken: take a new one
         self._step_index = 0
         self._state_id = self.chart.state_id  # cached: the chart changes only in _send
@@ -203,6 +208,12 @@ class HandoverController:
         if self._latched_fault is None and not self.chart.is_terminated:
             self._fault(float(t_s), reason)
 
+    def match_held_mass_filter(self, gain: float) -> None:
+        """The loop low-passes the held-mass estimate with this per-cycle gain (first order):
+        the sensor-step guard filters its lift correction the same way."""
+        gate = self.config.gate
+        self._steps = StepGuard(gate.sensor_step_k, gate.sensor_step_min_n, gain=gain)
+
     # -- one cycle ---------------------------------------------------------------------------
 
     def _cycle(self, inp: ControllerInputs) -> tuple[GateVerdict | None, bool]:
@@ -216,6 +227,7 @@ class HandoverController:
         if fault is not None:
             self._fault(t, str(fault))
             return None, False
+        self._steps.update(float(force[0]), float(force[1]), float(force[2]))
         if not self._started:
             self._started = True
             self._send("start", t)
@@ -365,10 +377,12 @@ class HandoverController:
         share = load_share(held, self._expected_mass_kg)
         # The lift since the grab's onset: what the grip's own wobble showed when the grab was
         # named (up to the cap) is not a take.
-        carried = carried_force_n(held, self._expected_mass_kg)
+        # What came in sensor steps (a bias jump, a spike) since the contact began is no take.
+        steps = self._steps
+        carried = carried_force_n(held, self._expected_mass_kg) - steps.lift_correction_n()
         lift = self._onset_lift.update(carried, thresholds.onset_lift_cap_n)
         direction = away_direction_xy(inp.flange_position_base_m, self.config.person_direction_xy)
-        pull = pull_force_n(force, direction)
+        pull = pull_force_n(steps.pull_force(force) if steps.steps else force, direction)
         held_s = self._dwell.update(t, gate_condition(grab_held, share, lift, pull, thresholds))
         verdict = release_gate(GateInputs(grab_held, share, lift, pull, held_s), thresholds)
         if verdict.release:
@@ -415,6 +429,7 @@ class HandoverController:
                 self._dwell.reset()
                 if self._contact_lapsed:  # a new contact (a revised guess of one keeps its onset)
                     self._onset_lift.reset()
+                    self._steps.reset()
                     self._contact_lapsed = False
             if new_state == "acquire":
                 self._acquire_since_s = None

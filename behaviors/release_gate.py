@@ -160,6 +160,97 @@ class OnsetLift:
         return carried_n - self._onset_n
 
 
+class StepGuard:
+    """Sensor steps are not a take: the part of the contact force that arrived in steps.
+
+    A person's hand builds force over tens of milliseconds (the takes in the simulated
+    population rise over 0.2-0.9 s; from one 2 ms cycle to the next a grab's net force
+    changes by a few times the sensor noise at most). A wrist sensor's bias jump, a spike or a
+    dropped packet changes it in one cycle, and before this guard the gate read a 2-5 N bias
+    jump during a grab as a lift or a pull and opened the gripper on a person who had not
+    taken anything. So every cycle the change of the contact force since the last cycle is
+    compared with ``max(min_n, k x`` its running RMS``)``; a larger change is a step, and the
+    steps since the contact's onset (:meth:`reset`) are summed (base frame, (3,) [N]) and
+    taken off the force the gate reads: :meth:`pull_force` for the pull, and for the lift the
+    same sum low-passed like the loop's held-mass estimate (first order, per-cycle ``gain``),
+    so that the correction matches what that estimate shows of the steps
+    (:meth:`lift_correction_n`). A spike's rise and fall cancel; a bias jump stays discounted
+    until the contact ends. ``k = 0`` switches the guard off.
+
+    The RMS is an exponential mean over about ``rms_time_s`` of the squared changes, each
+    clipped to the current threshold, so one step cannot raise it much but a noisier signal
+    (the arm moving) raises it within a second.
+    """
+
+    __slots__ = (
+        "_k",
+        "_min_n",
+        "_gain",
+        "_rms_gain",
+        "_ms",
+        "_last",
+        "_sum",
+        "_lift_filt_n",
+        "steps",
+    )
+
+    def __init__(self, k: float, min_n: float, gain: float, rms_cycles: float = 250.0) -> None:
+        self._k = float(k)
+        self._min_n = float(min_n)
+        self._gain = float(gain)
+        self._rms_gain = 1.0 / float(rms_cycles)
+        self._ms = (self._min_n / self._k) ** 2 if self._k > 0.0 else 0.0
+        self._last: tuple[float, float, float] | None = None
+        self._sum = [0.0, 0.0, 0.0]
+        self._lift_filt_n = 0.0
+        #: Steps found since the last :meth:`reset`.
+        self.steps = 0
+
+    def reset(self) -> None:
+        """A new contact: nothing of its force has come in steps yet."""
+        self._sum = [0.0, 0.0, 0.0]
+        self._lift_filt_n = 0.0
+        self.steps = 0
+
+    @property
+    def offset_n(self) -> tuple[float, float, float]:
+        """The steps' sum since the last reset [N], base frame."""
+        return (self._sum[0], self._sum[1], self._sum[2])
+
+    def update(self, fx: float, fy: float, fz: float) -> bool:
+        """Push this cycle's contact force [N] (base frame); return True if it stepped."""
+        last = self._last
+        self._last = (fx, fy, fz)
+        stepped = False
+        if last is not None and self._k > 0.0:
+            dx, dy, dz = fx - last[0], fy - last[1], fz - last[2]
+            d2 = dx * dx + dy * dy + dz * dz
+            if math.isfinite(d2):
+                threshold = max(self._min_n, self._k * math.sqrt(self._ms))
+                t2 = threshold * threshold
+                if d2 > t2:
+                    stepped = True
+                    self.steps += 1
+                    self._sum[0] += dx
+                    self._sum[1] += dy
+                    self._sum[2] += dz
+                self._ms += self._rms_gain * (min(d2, t2) - self._ms)
+            else:  # a faulty reading (the safety rules fault on it): start afresh after it
+                self._last = None
+        self._lift_filt_n += self._gain * (self._sum[2] - self._lift_filt_n)
+        return stepped
+
+    def lift_correction_n(self) -> float:
+        """The upward force [N] the held-mass estimate shows of the steps: subtract it from
+        :func:`carried_force_n`."""
+        return self._lift_filt_n
+
+    def pull_force(self, force_base_n: np.ndarray) -> np.ndarray:
+        """The contact force without its steps [N] (3,), base frame."""
+        s = self._sum
+        return np.array([force_base_n[0] - s[0], force_base_n[1] - s[1], force_base_n[2] - s[2]])
+
+
 def away_direction_xy(
     flange_position_base_m: np.ndarray, person_direction_xy: DirectionXY | None
 ) -> np.ndarray | None:

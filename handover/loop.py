@@ -125,6 +125,7 @@ class HandoverLoop:
         self.held = HeldMassEstimator(
             tool.mass_kg, gripper_mass_kg=tool.mass_kg, time_constant_s=HELD_MASS_TAU_S
         )
+        controller.match_held_mass_filter(self.held.gain)
         self.accel = JointAccelerationEstimator(dt_s=backend.period_s)
         self.trajectory = JointTrajectory(
             state.q_rad,

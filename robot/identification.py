@@ -260,6 +260,11 @@ class HeldMassEstimator:
         self._held_kg = float(load_mass_kg)
 
     @property
+    def gain(self) -> float:
+        """The low-pass filter's gain per update (``dt_s / time_constant_s``)."""
+        return self._gain
+
+    @property
     def held_mass_kg(self) -> float:
         """Filtered mass on the sensor (gripper included) [kg]."""
         return self._held_kg

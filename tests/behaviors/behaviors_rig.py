@@ -92,6 +92,21 @@ class Rig:
         n = int(round(duration_s / DT_S))
         return [self.step(**overrides) for _ in range(n)]
 
+    def ramp_force(
+        self, target_n: Any, duration_s: float = 0.05, **overrides: Any
+    ) -> list[ControllerOutputs]:
+        """Move the contact force linearly to ``target_n`` (base frame) over ``duration_s``, as
+        a hand builds force (a change within one cycle is a sensor step, which the gate
+        discounts); return the outputs of those cycles."""
+        start = self.force_base_n.copy()
+        target = np.asarray(target_n, dtype=float)
+        n = max(1, int(round(duration_s / DT_S)))
+        outs = []
+        for k in range(1, n + 1):
+            self.force_base_n = start + (target - start) * (k / n)
+            outs.append(self.step(**overrides))
+        return outs
+
     def run_until(self, state: str, max_s: float = 30.0, **overrides: Any) -> ControllerOutputs:
         """Run until the controller is in ``state``; fail after ``max_s`` of loop time."""
         for _ in range(int(round(max_s / DT_S))):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from behaviors_rig import HANDOVER_M, HOME_M, PAYLOAD_KG, Rig
@@ -210,9 +212,10 @@ def test_grab_engages_and_reports_the_gate(make_rig: type[Rig]) -> None:
 def test_pull_releases_after_the_dwell_time(make_rig: type[Rig]) -> None:
     rig = make_rig()
     rig.to_engaged()
-    rig.force_base_n = np.array([3.5, 0.0, 0.0])  # away from the base (+x at the pose)
-    start = rig.t_s
-    out = rig.run_until("releasing", max_s=0.5)
+    outs = rig.ramp_force([3.5, 0.0, 0.0])  # away from the base (+x at the pose)
+    outs.append(rig.run_until("releasing", max_s=0.5))
+    start = next(o.t_s for o in outs if o.gate is not None and o.gate.pull_reached)
+    out = outs[-1]
     assert out.t_s - start == pytest.approx(ControllerConfig().gate.dwell_s, abs=1e-9)
     assert out.gripper_closed is False
     assert out.gate is not None and out.gate.pull_reached and out.gate.release
@@ -395,3 +398,26 @@ def test_the_load_is_judged_only_once_the_gripper_is_fully_open(make_rig: type[R
     rig.object_in_gripper = False
     out = rig.run_until("retreat", max_s=1.0, held_mass_kg=0.0)
     assert out.load_changed == "gripper_only"
+
+
+def test_a_sensor_step_during_a_grab_is_no_pull_but_a_hands_pull_on_top_is(
+    make_rig: type[Rig],
+) -> None:
+    rig = make_rig()
+    rig.to_engaged()
+    rig.force_base_n = np.array([5.0, 0.0, 0.0])  # a 5 N bias jump along the pull, in one cycle
+    outs = rig.run(1.0)
+    assert {o.state for o in outs} == {"engaged"}
+    assert all(o.gripper_closed for o in outs)
+    assert outs[-1].gate is not None and outs[-1].gate.pull_n == pytest.approx(0.0)
+    rig.ramp_force([8.5, 0.0, 0.0])  # the person pulls 3.5 N, built over 50 ms
+    out = rig.run_until("releasing", max_s=0.5)
+    assert out.gate is not None and out.gate.pull_n == pytest.approx(3.5)
+
+
+def test_without_the_step_guard_a_sensor_step_reads_as_a_pull(make_rig: type[Rig]) -> None:
+    gate = replace(ControllerConfig().gate, sensor_step_k=0.0)
+    rig = make_rig(replace(ControllerConfig(), gate=gate))
+    rig.to_engaged()
+    rig.force_base_n = np.array([5.0, 0.0, 0.0])
+    assert rig.run_until("releasing", max_s=0.5).gate.pull_n == pytest.approx(5.0)

@@ -105,7 +105,7 @@ def test_a_pull_still_releases_whatever_the_onset(make_rig) -> None:
     rig = make_rig()
     rig.to_present()
     grab_with(rig, 0.75)
-    rig.force_base_n = rig.force_base_n + [3.5, 0.0, 0.0]  # away from the base at the pose
+    rig.ramp_force(rig.force_base_n + [3.5, 0.0, 0.0], **light(0.75))  # away from the base
     out = rig.run_until("releasing", max_s=0.5, **light(0.75))
     assert out.gate is not None and out.gate.pull_reached
 

@@ -11,6 +11,7 @@ from behaviors.config import GateThresholds
 from behaviors.release_gate import (
     DwellTracker,
     GateInputs,
+    StepGuard,
     away_direction_xy,
     gate_condition,
     load_share,
@@ -106,3 +107,72 @@ def test_dwell_tracker_measures_the_unbroken_interval() -> None:
     assert tracker.update(1.10, True) == pytest.approx(0.03)
     tracker.reset()
     assert tracker.update(2.0, True) == 0.0
+
+
+# -- sensor steps ---------------------------------------------------------------------------
+
+
+def _guard(k: float = 4.0, min_n: float = 0.5, gain: float = 0.1) -> StepGuard:
+    guard = StepGuard(k, min_n, gain=gain)
+    rng = np.random.default_rng(3)
+    for f in rng.normal(0.0, 0.05, (500, 3)):  # a second of a quiet sensor: the RMS settles
+        guard.update(*f)
+    guard.update(0.0, 0.0, 0.0)  # (a change of 0.1 N or so: no step)
+    guard.reset()
+    return guard
+
+
+def test_a_one_cycle_jump_is_a_step_and_a_hands_ramp_of_the_same_size_is_not() -> None:
+    guard = _guard()
+    assert guard.update(0.0, 0.0, 2.0)  # 2 N up from one cycle to the next
+    assert guard.offset_n == (0.0, 0.0, 2.0)
+    ramped = _guard()
+    for k in range(1, 26):  # the same 2 N built over 50 ms
+        assert not ramped.update(0.0, 0.0, 2.0 * k / 25)
+    assert ramped.steps == 0 and ramped.offset_n == (0.0, 0.0, 0.0)
+    assert ramped.pull_force(np.array([1.0, 2.0, 3.0])) == pytest.approx([1.0, 2.0, 3.0])
+
+
+def test_a_spikes_rise_and_fall_cancel() -> None:
+    guard = _guard()
+    for _ in range(26):
+        guard.update(5.0, -5.0, 5.0)
+    assert guard.pull_force(np.array([5.0, -5.0, 5.0])) == pytest.approx([0.0, 0.0, 0.0])
+    guard.update(0.0, 0.0, 0.0)
+    assert guard.steps == 2
+    assert guard.offset_n == pytest.approx((0.0, 0.0, 0.0))
+
+
+def test_the_lift_correction_follows_the_held_mass_filter() -> None:
+    """The loop's held-mass estimate low-passes the upward force (first order, gain per
+    cycle): the correction must show a step exactly as that estimate does."""
+    gain = 0.1
+    guard = _guard(gain=gain)
+    guard.update(0.0, 0.0, 3.0)
+    estimate = 0.0
+    for _ in range(30):
+        estimate += gain * (3.0 - estimate)  # what the estimate shows of the 3 N step
+        assert guard.lift_correction_n() == pytest.approx(estimate, rel=1e-12)
+        guard.update(0.0, 0.0, 3.0)
+
+
+def test_the_threshold_follows_the_noise_and_zero_k_switches_the_guard_off() -> None:
+    noisy = StepGuard(4.0, 0.5, gain=0.1)
+    rng = np.random.default_rng(4)
+    for f in rng.normal(0.0, 0.3, (250, 3)):  # the RMS rises to the noise within 0.5 s
+        noisy.update(*f)
+    noisy.reset()
+    for f in rng.normal(0.0, 0.3, (5000, 3)):  # then 10 s of it: its changes are no steps
+        noisy.update(*f)
+    assert noisy.steps == 0
+    off = StepGuard(0.0, 0.5, gain=0.1)
+    off.update(0.0, 0.0, 0.0)
+    assert not off.update(0.0, 0.0, 10.0)
+    assert off.lift_correction_n() == 0.0
+
+
+def test_a_non_finite_reading_is_no_step_and_starts_afresh() -> None:
+    guard = _guard()
+    assert not guard.update(math.nan, 0.0, 0.0)
+    assert not guard.update(0.0, 0.0, 9.0)  # no change measured across the faulty reading
+    assert guard.steps == 0

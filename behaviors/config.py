@@ -73,10 +73,10 @@ class GateThresholds:
     read late, after the take began, can hide. 0 counts the whole lift, as before.
     """
 
-    min_load_share: float = 0.25  # [1] share of the payload's weight the person carries
-    min_pull_n: float = 3.0  # [N] horizontal pull away from the robot, base frame
-    dwell_s: float = 0.05  # [s] how long the condition must hold
-    min_lift_n: float = 1.0  # [N] lift gained since the grab's onset, at least this much
+    min_load_share: float = 0.4  # [1] share of the payload's weight the person carries
+    min_pull_n: float = 2.0  # [N] horizontal pull away from the robot, base frame
+    dwell_s: float = 0.08  # [s] how long the condition must hold
+    min_lift_n: float = 2.0  # [N] lift gained since the grab's onset, at least this much
     onset_lift_cap_n: float = 1.0  # [N] at most this much of the onset's lift is discounted
     sensor_step_k: float = 4.0  # [1] a one-cycle change above k x its RMS is a sensor step
     sensor_step_min_n: float = 0.5  # [N] ... and above this

@@ -233,19 +233,20 @@ def test_pull_towards_the_robot_does_not_release(make_rig: type[Rig]) -> None:
 def test_load_share_releases(make_rig: type[Rig]) -> None:
     rig = make_rig()
     rig.to_engaged()
-    out = rig.run_until("releasing", max_s=0.5, held_mass_kg=0.3)  # person carries 40 %
+    out = rig.run_until("releasing", max_s=0.5, held_mass_kg=0.25)  # person carries half
     assert out.gate is not None and out.gate.load_share_reached
-    assert out.gate.load_share == pytest.approx(0.4)
+    assert out.gate.load_share == pytest.approx(0.5)
 
 
 def test_a_condition_that_breaks_restarts_the_dwell(make_rig: type[Rig]) -> None:
     rig = make_rig()
     rig.to_engaged()
+    dwell_s = ControllerConfig().gate.dwell_s
     for _ in range(5):
-        rig.run(0.04, held_mass_kg=0.3)
+        rig.run(dwell_s - 0.01, held_mass_kg=0.25)  # half the weight, not quite long enough
         rig.step()
     assert rig.state == "engaged"
-    rig.run_until("releasing", max_s=0.1, held_mass_kg=0.3)
+    rig.run_until("releasing", max_s=dwell_s + 0.01, held_mass_kg=0.25)
 
 
 def test_force_without_an_active_grab_never_releases(make_rig: type[Rig]) -> None:

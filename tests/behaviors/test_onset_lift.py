@@ -20,6 +20,15 @@ from perception.gestures import Gesture, GestureEvent
 
 LIGHT_KG = 0.106  # the object of the dropped episode
 CAP_N = GateThresholds().onset_lift_cap_n
+#: The gate of the dropped episode (the shipped one then): a share of 0.25 and a lift of 1 N
+#: open it, so the light object's onset reading alone would have. Today's shipped gate needs
+#: 2 N of lift, more than this object weighs: these tests are about the onset's discount.
+LIGHT_GATE = replace(GateThresholds(), min_load_share=0.25, min_pull_n=3.0, min_lift_n=1.0)
+
+
+def light_rig(make_rig, **gate: float):
+    """A rig with :data:`LIGHT_GATE` (``gate`` overrides its fields)."""
+    return make_rig(replace(ControllerConfig(), gate=replace(LIGHT_GATE, **gate)))
 
 
 def held_for(carried_n: float) -> float:
@@ -70,7 +79,7 @@ def test_the_onset_is_the_first_reading_clipped_to_the_cap() -> None:
 
 
 def test_a_grip_whose_wobble_reads_as_the_whole_weight_does_not_release(make_rig) -> None:
-    rig = make_rig()
+    rig = light_rig(make_rig)
     rig.to_present()
     grab_with(rig, 0.75)  # share 0.72 at the onset, before any take
     outs = rig.run(1.0, **light(1.09))  # the wobble turns further up: share 1, 1.09 N
@@ -82,8 +91,7 @@ def test_a_grip_whose_wobble_reads_as_the_whole_weight_does_not_release(make_rig
 
 
 def test_the_same_readings_released_when_the_whole_lift_counted(make_rig) -> None:
-    config = ControllerConfig()
-    rig = make_rig(replace(config, gate=replace(config.gate, onset_lift_cap_n=0.0)))
+    rig = light_rig(make_rig, onset_lift_cap_n=0.0)
     rig.to_present()
     grab_with(rig, 0.75)
     out = rig.run_until("releasing", max_s=1.0, **light(1.09))
@@ -91,18 +99,18 @@ def test_the_same_readings_released_when_the_whole_lift_counted(make_rig) -> Non
 
 
 def test_a_real_take_after_the_onset_still_releases(make_rig) -> None:
-    rig = make_rig()
+    rig = light_rig(make_rig)
     rig.to_present()
     grab_with(rig, 0.75)
     rig.run(0.3, **light(0.75))
     start = rig.t_s
     out = rig.run_until("releasing", max_s=0.5, **light(0.75 + 1.04))  # takes its weight
-    assert out.t_s - start == pytest.approx(ControllerConfig().gate.dwell_s, abs=1e-9)
+    assert out.t_s - start == pytest.approx(LIGHT_GATE.dwell_s, abs=1e-9)
     assert out.gate is not None and out.gate.lift_n == pytest.approx(1.04)
 
 
 def test_a_pull_still_releases_whatever_the_onset(make_rig) -> None:
-    rig = make_rig()
+    rig = light_rig(make_rig)
     rig.to_present()
     grab_with(rig, 0.75)
     rig.ramp_force(rig.force_base_n + [3.5, 0.0, 0.0], **light(0.75))  # away from the base
@@ -111,7 +119,7 @@ def test_a_pull_still_releases_whatever_the_onset(make_rig) -> None:
 
 
 def test_a_grab_revised_into_a_slip_and_back_keeps_its_onset(make_rig) -> None:
-    rig = make_rig()
+    rig = light_rig(make_rig)
     rig.to_present()
     grab_with(rig, 0.2)
     rig.run(0.1, **light(0.2))
@@ -125,7 +133,7 @@ def test_a_grab_revised_into_a_slip_and_back_keeps_its_onset(make_rig) -> None:
 
 
 def test_a_new_contact_after_letting_go_takes_a_new_onset(make_rig) -> None:
-    rig = make_rig()
+    rig = light_rig(make_rig)
     rig.to_present()
     grab_with(rig, 0.2)
     rig.offset(Gesture.GRAB)  # let go: no contact
@@ -137,7 +145,7 @@ def test_a_new_contact_after_letting_go_takes_a_new_onset(make_rig) -> None:
 
 
 def test_the_cap_bounds_what_a_grab_read_late_hides(make_rig) -> None:
-    rig = make_rig()
+    rig = light_rig(make_rig)
     rig.to_present()
     grab_with(rig, 3.0)  # the take had begun when the grab was named (a heavier object)
     out = rig.step(expected_mass_kg=0.5, held_mass_kg=0.5 - 3.0 / GRAVITY_M_S2)

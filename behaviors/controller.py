@@ -227,7 +227,8 @@ class HandoverController:
         if fault is not None:
             self._fault(t, str(fault))
             return None, False
-        self._steps.update(float(force[0]), float(force[1]), float(force[2]))
+        contact_now = inp.active_gesture.is_contact
+        self._steps.update(float(force[0]), float(force[1]), float(force[2]), contact_now)
         if not self._started:
             self._started = True
             self._send("start", t)
@@ -429,7 +430,6 @@ class HandoverController:
                 self._dwell.reset()
                 if self._contact_lapsed:  # a new contact (a revised guess of one keeps its onset)
                     self._onset_lift.reset()
-                    self._steps.reset()
                     self._contact_lapsed = False
             if new_state == "acquire":
                 self._acquire_since_s = None

@@ -175,7 +175,10 @@ class StepGuard:
     same sum low-passed like the loop's held-mass estimate (first order, per-cycle ``gain``),
     so that the correction matches what that estimate shows of the steps
     (:meth:`lift_correction_n`). A spike's rise and fall cancel; a bias jump stays discounted
-    until the contact ends. ``k = 0`` switches the guard off.
+    until the contact ends. The sum starts afresh on a cycle without contact once no step has
+    come for ``hold_cycles``: a bias jump while nobody touches makes the detector see a
+    contact within a few cycles, and that phantom stays discounted until it clears, so a grab
+    made later on top of it does not read it as lift or pull. ``k = 0`` switches the guard off.
 
     The RMS is an exponential mean over about ``rms_time_s`` of the squared changes, each
     clipped to the current threshold, so one step cannot raise it much but a noisier signal
@@ -191,10 +194,19 @@ class StepGuard:
         "_last",
         "_sum",
         "_lift_filt_n",
+        "_hold",
+        "_since_step",
         "steps",
     )
 
-    def __init__(self, k: float, min_n: float, gain: float, rms_cycles: float = 250.0) -> None:
+    def __init__(
+        self,
+        k: float,
+        min_n: float,
+        gain: float,
+        rms_cycles: float = 250.0,
+        hold_cycles: int = 50,
+    ) -> None:
         self._k = float(k)
         self._min_n = float(min_n)
         self._gain = float(gain)
@@ -203,6 +215,8 @@ class StepGuard:
         self._last: tuple[float, float, float] | None = None
         self._sum = [0.0, 0.0, 0.0]
         self._lift_filt_n = 0.0
+        self._hold = int(hold_cycles)
+        self._since_step = self._hold  # cycles since the last step
         #: Steps found since the last :meth:`reset`.
         self.steps = 0
 
@@ -217,8 +231,9 @@ class StepGuard:
         """The steps' sum since the last reset [N], base frame."""
         return (self._sum[0], self._sum[1], self._sum[2])
 
-    def update(self, fx: float, fy: float, fz: float) -> bool:
-        """Push this cycle's contact force [N] (base frame); return True if it stepped."""
+    def update(self, fx: float, fy: float, fz: float, contact: bool = True) -> bool:
+        """Push this cycle's contact force [N] (base frame) and whether the detector sees a
+        contact; return True if the force stepped."""
         last = self._last
         self._last = (fx, fy, fz)
         stepped = False
@@ -230,6 +245,7 @@ class StepGuard:
                 t2 = threshold * threshold
                 if d2 > t2:
                     stepped = True
+                    self._since_step = -1
                     self.steps += 1
                     self._sum[0] += dx
                     self._sum[1] += dy
@@ -237,6 +253,10 @@ class StepGuard:
                 self._ms += self._rms_gain * (min(d2, t2) - self._ms)
             else:  # a faulty reading (the safety rules fault on it): start afresh after it
                 self._last = None
+        if self._since_step < self._hold:
+            self._since_step += 1
+        elif not contact and self.steps:  # quiet, nobody touches: nothing to discount
+            self.reset()
         self._lift_filt_n += self._gain * (self._sum[2] - self._lift_filt_n)
         return stepped
 

@@ -176,3 +176,23 @@ def test_a_non_finite_reading_is_no_step_and_starts_afresh() -> None:
     assert not guard.update(math.nan, 0.0, 0.0)
     assert not guard.update(0.0, 0.0, 9.0)  # no change measured across the faulty reading
     assert guard.steps == 0
+
+
+def test_a_step_while_nobody_touches_stays_discounted_through_the_contact_it_makes() -> None:
+    """A bias jump while nobody touches: the detector sees a (phantom) contact a few cycles
+    later, and a grab on top of it must not read the jump as lift. A quiet spell without
+    contact and without steps starts the sum afresh."""
+    guard = _guard()
+    guard.update(0.0, 0.0, 3.0, contact=False)  # the jump; the detector has not seen it yet
+    for _ in range(10):
+        guard.update(0.0, 0.0, 3.0, contact=False)
+    for _ in range(500):  # then the detector's contact, a second of it
+        guard.update(0.0, 0.0, 3.0, contact=True)
+    assert guard.offset_n == (0.0, 0.0, 3.0)
+    for _ in range(49):  # contact gone, the force back: no reset before the hold
+        guard.update(0.0, 0.0, 0.0, contact=False)
+    assert guard.steps == 2 and guard.offset_n == (0.0, 0.0, 0.0)
+    guard.update(0.0, 0.0, 5.0, contact=False)
+    for _ in range(60):
+        guard.update(0.0, 0.0, 5.0, contact=False)  # nobody touches: no phantom after all
+    assert guard.steps == 0 and guard.offset_n == (0.0, 0.0, 0.0)

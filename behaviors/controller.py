@@ -45,6 +45,11 @@ _ALWAYS = frozenset({"fault_detected"})
 #: Clock arithmetic slack [s]: a duration within 1 ns of its limit has reached it.
 _EPS_S = 1e-9
 
+#: The held-mass estimate's low-pass gain per cycle that the sensor-step guard copies: the
+#: loop's estimator (a 20 ms time constant at 500 Hz) unless the loop sets its own
+#: (:meth:`HandoverController.match_held_mass_filter`).
+HELD_MASS_GAIN = 0.1
+
 
 def _accepting_states() -> dict[str, frozenset[str]]:
     """Map each chart event to the leaf states that have a transition for it."""
@@ -139,10 +144,9 @@ class HandoverController:
         self._safety = SafetyMonitor(config.safety)
         self._dwell = DwellTracker()
         self._onset_lift = OnsetLift()
-        gate = config.gate
-        # The held-mass estimate's per-cycle low-pass gain: the loop's estimator (20 ms at
-        # 500 Hz) unless the loop says otherwise (match_held_mass_filter).
-        self._steps = StepGuard(gate.sensor_step_k, gate.sensor_step_min_n, gain=0.1)
+        self._steps = StepGuard(
+            config.gate.sensor_step_k, config.gate.sensor_step_min_n, gain=HELD_MASS_GAIN
+        )
         self._contact_lapsed = True  # no contact since the onset lift was taken: take a new one
         self._step_index = 0
         self._state_id = self.chart.state_id  # cached: the chart changes only in _send
@@ -211,8 +215,7 @@ class HandoverController:
     def match_held_mass_filter(self, gain: float) -> None:
         """The loop low-passes the held-mass estimate with this per-cycle gain (first order):
         the sensor-step guard filters its lift correction the same way."""
-        gate = self.config.gate
-        self._steps = StepGuard(gate.sensor_step_k, gate.sensor_step_min_n, gain=gain)
+        self._steps.gain = float(gain)
 
     # -- one cycle ---------------------------------------------------------------------------
 

@@ -180,15 +180,16 @@ class StepGuard:
     contact within a few cycles, and that phantom stays discounted until it clears, so a grab
     made later on top of it does not read it as lift or pull. ``k = 0`` switches the guard off.
 
-    The RMS is an exponential mean over about ``rms_time_s`` of the squared changes, each
-    clipped to the current threshold, so one step cannot raise it much but a noisier signal
-    (the arm moving) raises it within a second.
+    The RMS is an exponential mean over about ``rms_cycles`` (0.5 s at 500 Hz) of the squared
+    changes, each clipped to the current threshold, so one step cannot raise it much but a
+    noisier signal (the arm moving) raises it within a second. ``gain`` may be set later
+    (the loop's held-mass filter, :attr:`gain`).
     """
 
     __slots__ = (
         "_k",
         "_min_n",
-        "_gain",
+        "gain",
         "_rms_gain",
         "_ms",
         "_last",
@@ -209,7 +210,8 @@ class StepGuard:
     ) -> None:
         self._k = float(k)
         self._min_n = float(min_n)
-        self._gain = float(gain)
+        #: The held-mass estimate's low-pass gain per cycle, which the lift correction copies.
+        self.gain = float(gain)
         self._rms_gain = 1.0 / float(rms_cycles)
         self._ms = (self._min_n / self._k) ** 2 if self._k > 0.0 else 0.0
         self._last: tuple[float, float, float] | None = None
@@ -257,7 +259,7 @@ class StepGuard:
             self._since_step += 1
         elif not contact and self.steps:  # quiet, nobody touches: nothing to discount
             self.reset()
-        self._lift_filt_n += self._gain * (self._sum[2] - self._lift_filt_n)
+        self._lift_filt_n += self.gain * (self._sum[2] - self._lift_filt_n)
         return stepped
 
     def lift_correction_n(self) -> float:

@@ -154,3 +154,13 @@ def test_a_sensor_step_while_the_person_only_grabs_never_opens_the_gripper(
     assert summary["faults_injected"], "the fault was never injected"
     assert "releasing" not in [s["state"] for s in summary["states"]]
     assert summary["outcome"] == "kept"
+
+
+def test_the_step_guard_copies_the_loops_held_mass_filter() -> None:
+    """The gate subtracts the held-mass estimate's view of a sensor step: the controller's
+    default filter gain (what rigs without a loop use) is the loop's."""
+    from behaviors.controller import HELD_MASS_GAIN
+    from handover.loop import HELD_MASS_TAU_S
+    from robot.identification import HeldMassEstimator
+
+    assert HeldMassEstimator(1.0, time_constant_s=HELD_MASS_TAU_S).gain == HELD_MASS_GAIN

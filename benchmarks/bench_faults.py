@@ -1,0 +1,134 @@
+"""Sensor faults while a person only grabs: does the gripper ever open? (the release gate's
+fault matrix, docs/chart.md "sensor steps").
+
+The person grabs the presented object (8 N per side, 4 s) and never takes it; meanwhile the
+wrist sensor misbehaves once: every fault kind of the scenario schema, several magnitudes and
+durations, at several times (in transport; in present before, during and after the grab), on
+a light and a heavier object, two seeds. The right outcome is ``kept`` (or ``fault``): the
+gripper never opens. Prints the episodes that opened it, then the count per fault kind.
+
+    .venv/bin/python benchmarks/bench_faults.py [--workers K] [--config FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import itertools
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from handover.episode import EpisodeOptions, load_controller_config, run_episode
+from handover.world.scenario import load_scenario
+
+SCENARIO = """name = "grab_only_{kind}"
+seed = {seed}
+time_limit_s = 14.0
+expect = "kept"
+[payload]
+mass_kg = {mass}
+com_m = [0.0, 0.0, 0.06]
+[handover]
+position_m = [0.45, -0.35, 0.35]
+[[taker.actions]]
+at_s = 1.0
+gesture = "grab"
+force_n = 8.0
+duration_s = 4.0
+[[faults]]
+phase = "{phase}"
+at_s = {at_s}
+kind = "{kind}"
+duration_s = {duration_s}
+magnitude = {magnitude}
+"""
+
+#: (kind, magnitudes [N], durations [s]) during the grab (present, 1.6 s), two masses, seed 5.
+DURING = [
+    ("nan", [0.0], [0.01, 0.05]),
+    ("stale", [0.0], [0.01, 0.05, 1.0]),
+    ("saturate", [0.0], [0.002, 0.05]),
+    ("spike", [-30.0, -5.0, 5.0, 30.0], [0.002, 0.05]),
+    ("bias_jump", [-5.0, -2.0, 2.0, 5.0], [0.1, 10.0]),
+    ("dropout", [0.0], [0.004, 0.015, 0.05]),
+]
+#: Spikes and bias jumps at other times, small ones too, on 0.15 and 1 kg, seeds 5 and 6.
+WHEN = [("present", 0.3), ("present", 1.6), ("present", 2.5), ("transport", 1.0)]
+
+
+def cases() -> list[dict[str, object]]:
+    out: list[dict[str, object]] = []
+    for kind, magnitudes, durations in DURING:
+        for magnitude, duration, mass in itertools.product(magnitudes, durations, (0.3, 1.5)):
+            out.append(
+                dict(
+                    kind=kind,
+                    magnitude=magnitude,
+                    duration_s=duration,
+                    mass=mass,
+                    phase="present",
+                    at_s=1.6,
+                    seed=5,
+                )
+            )
+    for (phase, at_s), kind, magnitude, duration, mass, seed in itertools.product(
+        WHEN, ("bias_jump", "spike"), (-5.0, -1.0, 1.0, 5.0), (0.05, 30.0), (0.15, 1.0), (5, 6)
+    ):
+        if kind == "spike" and duration > 1.0:
+            continue
+        out.append(
+            dict(
+                kind=kind,
+                magnitude=magnitude,
+                duration_s=duration,
+                mass=mass,
+                phase=phase,
+                at_s=at_s,
+                seed=seed,
+            )
+        )
+    return out
+
+
+def run_case(case: dict[str, object], config_path: str | None, tmp: str) -> tuple[dict, str, bool]:
+    path = Path(tmp) / ("case-" + "-".join(str(v) for v in case.values()) + ".toml")
+    path.write_text(SCENARIO.format(**case))
+    config = load_controller_config(Path(config_path) if config_path else None)
+    options = EpisodeOptions(controller=config, write=False, progress=False)
+    summary = run_episode(load_scenario(str(path)), options)
+    opened = any(s["state"] == "releasing" for s in summary["states"])
+    return case, summary["outcome"], opened
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--workers", type=int, default=2, help="worker processes")
+    parser.add_argument("--config", default=None, help="controller.toml (default: shipped)")
+    args = parser.parse_args()
+    todo = cases()
+    per_kind: collections.Counter[str] = collections.Counter()
+    opened_kind: collections.Counter[str] = collections.Counter()
+    outcomes: collections.Counter[str] = collections.Counter()
+    with tempfile.TemporaryDirectory() as tmp, ProcessPoolExecutor(args.workers) as pool:
+        jobs = [pool.submit(run_case, c, args.config, tmp) for c in todo]
+        for done, job in enumerate(jobs, 1):
+            case, outcome, opened = job.result()
+            per_kind[str(case["kind"])] += 1
+            outcomes[outcome] += 1
+            if opened:
+                opened_kind[str(case["kind"])] += 1
+                print(f"OPENED: {case} -> {outcome}", flush=True)
+            if done % 20 == 0:
+                print(f"  {done}/{len(todo)} episodes", flush=True)
+    print(f"\n{'fault kind':10s} {'episodes':>8s} {'opened':>6s}")
+    for kind, n in sorted(per_kind.items()):
+        print(f"{kind:10s} {n:8d} {opened_kind[kind]:6d}")
+    total = sum(opened_kind.values())
+    print(
+        f"\ngripper opened in {total} of {len(todo)} grab-only episodes; outcomes {dict(outcomes)}"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -57,38 +57,21 @@ DURING = [
 WHEN = [("present", 0.3), ("present", 1.6), ("present", 2.5), ("transport", 1.0)]
 
 
+#: The fields of one case, as the scenario template names them.
+FIELDS = ("kind", "magnitude", "duration_s", "mass", "phase", "at_s", "seed")
+
+
 def cases() -> list[dict[str, object]]:
-    out: list[dict[str, object]] = []
+    rows: list[tuple[object, ...]] = []
     for kind, magnitudes, durations in DURING:
         for magnitude, duration, mass in itertools.product(magnitudes, durations, (0.3, 1.5)):
-            out.append(
-                dict(
-                    kind=kind,
-                    magnitude=magnitude,
-                    duration_s=duration,
-                    mass=mass,
-                    phase="present",
-                    at_s=1.6,
-                    seed=5,
-                )
-            )
+            rows.append((kind, magnitude, duration, mass, "present", 1.6, 5))
     for (phase, at_s), kind, magnitude, duration, mass, seed in itertools.product(
         WHEN, ("bias_jump", "spike"), (-5.0, -1.0, 1.0, 5.0), (0.05, 30.0), (0.15, 1.0), (5, 6)
     ):
-        if kind == "spike" and duration > 1.0:
-            continue
-        out.append(
-            dict(
-                kind=kind,
-                magnitude=magnitude,
-                duration_s=duration,
-                mass=mass,
-                phase=phase,
-                at_s=at_s,
-                seed=seed,
-            )
-        )
-    return out
+        if not (kind == "spike" and duration > 1.0):
+            rows.append((kind, magnitude, duration, mass, phase, at_s, seed))
+    return [dict(zip(FIELDS, row, strict=True)) for row in rows]
 
 
 def run_case(case: dict[str, object], config_path: str | None, tmp: str) -> tuple[dict, str, bool]:

@@ -61,23 +61,30 @@ class GateThresholds:
     """When the gripper may open while the person grabs the object (the tuned thresholds).
 
     Release when a grab is held AND (the person carries at least ``min_load_share`` of the
-    payload's weight and has lifted at least ``min_lift_n`` since the grab's onset OR pulls
-    with ``min_pull_n``) and that has held for ``dwell_s``. ``min_lift_n`` keeps a light
-    object's share, a newton or two within the grip's and the sensor's noise, from opening the
-    gate on its own.
+    payload's weight and has lifted at least ``min_lift_n`` since the grab's onset, while not
+    pushing it towards the robot by ``max_push_n`` or more, OR pulls with ``min_pull_n``) and
+    that has held for ``dwell_s``. ``min_lift_n`` keeps a light object's share, a newton or two
+    within the grip's and the sensor's noise, from opening the gate on its own.
+    ``max_push_n``: a hand pushing the object up and into the gripper (a touch from below,
+    which the detector may name a grab) lifts it without taking it; a taker lifts or pulls.
 
     ``onset_lift_cap_n``: the lift the controller already reads when it enters ``engaged`` is
     the grip's own doing (a firm squeeze's contact forces wander in direction, so the net force
     has a newton or so in any direction before the person takes anything); up to this much of
     it is subtracted from the lift for the rest of that contact. The cap bounds what a grab
     read late, after the take began, can hide. 0 counts the whole lift, as before.
+    ``onset_window_s``: the squeeze, and its wobble, build over the grab's first 150 ms or so;
+    the onset is the highest lift read within this long of the contact's first gate reading
+    (0: the first reading alone).
     """
 
-    min_load_share: float = 0.4  # [1] share of the payload's weight the person carries
-    min_pull_n: float = 2.0  # [N] horizontal pull away from the robot, base frame
-    dwell_s: float = 0.08  # [s] how long the condition must hold
+    min_load_share: float = 0.1  # [1] share of the payload's weight the person carries
+    min_pull_n: float = 2.5  # [N] horizontal pull away from the robot, base frame
+    dwell_s: float = 0.02  # [s] how long the condition must hold
     min_lift_n: float = 2.0  # [N] lift gained since the grab's onset, at least this much
+    max_push_n: float = 1.0  # [N] the lift counts only while the push towards the robot is less
     onset_lift_cap_n: float = 1.0  # [N] at most this much of the onset's lift is discounted
+    onset_window_s: float = 0.2  # [s] the onset is the highest lift read within this
     sensor_step_k: float = 4.0  # [1] a one-cycle change above k x its RMS is a sensor step
     sensor_step_min_n: float = 0.5  # [N] ... and above this
 
@@ -85,8 +92,10 @@ class GateThresholds:
         _fraction(self, "min_load_share")
         _positive(self, "min_pull_n")
         _non_negative(self, "min_lift_n")
+        _positive(self, "max_push_n")
         _non_negative(self, "dwell_s")
         _non_negative(self, "onset_lift_cap_n")
+        _non_negative(self, "onset_window_s")
         _non_negative(self, "sensor_step_k")
         _positive(self, "sensor_step_min_n")
 

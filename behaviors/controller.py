@@ -379,12 +379,14 @@ class HandoverController:
         thresholds = self.config.gate
         grab_held = inp.active_gesture is Gesture.GRAB
         share = load_share(held, self._expected_mass_kg)
-        # The lift since the grab's onset: what the grip's own wobble showed when the grab was
-        # named (up to the cap) is not a take.
+        # The lift since the grab's onset: what the grip's own wobble showed as the grab was
+        # named and the squeeze built (the onset window, up to the cap) is not a take.
         # What came in sensor steps (a bias jump, a spike) since the contact began is no take.
         steps = self._steps
         carried = carried_force_n(held, self._expected_mass_kg) - steps.lift_correction_n()
-        lift = self._onset_lift.update(carried, thresholds.onset_lift_cap_n)
+        lift = self._onset_lift.update(
+            carried, thresholds.onset_lift_cap_n, t, thresholds.onset_window_s
+        )
         direction = away_direction_xy(inp.flange_position_base_m, self.config.person_direction_xy)
         pull = pull_force_n(steps.pull_force(force) if steps.steps else force, direction)
         held_s = self._dwell.update(t, gate_condition(grab_held, share, lift, pull, thresholds))

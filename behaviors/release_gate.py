@@ -3,9 +3,10 @@
 Human givers begin releasing at the taker's first contact and let go as the taker takes the
 load. The robot's gripper is binary, so the gate opens it once the person shows they carry the
 object: a grab is held AND (the person carries at least ``min_load_share`` of the payload's
-weight and has lifted at least ``min_lift_n`` newtons since the grab's onset, OR pulls
-horizontally away from the robot with at least ``min_pull_n``) and that has held for
-``dwell_s``. See docs/chart.md for the reasoning behind the defaults.
+weight and has lifted at least ``min_lift_n`` newtons since the grab's onset without pushing
+the object towards the robot by ``max_push_n`` or more, OR pulls horizontally away from the
+robot with at least ``min_pull_n``) and that has held for ``dwell_s``. See docs/chart.md for
+the reasoning behind the defaults.
 
 :func:`load_share`, :func:`carried_force_n` and :func:`pull_force_n` turn the compensated force
 and the held-mass estimate into the gate's inputs; :class:`OnsetLift` discounts the lift that
@@ -54,7 +55,7 @@ class GateVerdict(NamedTuple):
     grab_held: bool
     load_share: float
     lift_n: float
-    load_share_reached: bool  # the share and the lift since the onset both reached
+    load_share_reached: bool  # the share and the lift since the onset reached, no push
     pull_n: float
     pull_reached: bool
     held_s: float
@@ -64,23 +65,32 @@ class GateVerdict(NamedTuple):
         return self._asdict()
 
 
+def _load_ok(load_share: float, lift_n: float, pull_n: float, thresholds: GateThresholds) -> bool:
+    """The load path: share and lift reached while the person does not push the object
+    towards the robot (``-pull_n < max_push_n``): a touch from below pushes it up as well as
+    in, and a detector that names it a grab must not read that as a take."""
+    return (
+        load_share >= thresholds.min_load_share
+        and lift_n >= thresholds.min_lift_n
+        and -pull_n < thresholds.max_push_n
+    )
+
+
 def gate_condition(
     grab_held: bool, load_share: float, lift_n: float, pull_n: float, thresholds: GateThresholds
 ) -> bool:
     """Return True when a grab is held and the load (share and the lift since the grab's
-    onset) or the pull reaches its minimum. NaN values never satisfy the condition.
+    onset, no push towards the robot) or the pull reaches its minimum. NaN values never
+    satisfy the condition.
     """
     return grab_held and (
-        (load_share >= thresholds.min_load_share and lift_n >= thresholds.min_lift_n)
-        or pull_n >= thresholds.min_pull_n
+        _load_ok(load_share, lift_n, pull_n, thresholds) or pull_n >= thresholds.min_pull_n
     )
 
 
 def release_gate(state: GateInputs, thresholds: GateThresholds) -> GateVerdict:
     """Return the verdict: release when the condition holds and has held for ``dwell_s``."""
-    share_ok = (
-        state.load_share >= thresholds.min_load_share and state.lift_n >= thresholds.min_lift_n
-    )
+    share_ok = _load_ok(state.load_share, state.lift_n, state.pull_n, thresholds)
     pull_ok = state.pull_n >= thresholds.min_pull_n
     condition = state.grab_held and (share_ok or pull_ok)
     return GateVerdict(
@@ -129,17 +139,20 @@ class OnsetLift:
 
     A firm squeeze's contact forces wander in direction, so the net force of a grab carries a
     newton or so in any direction, upward included, before the person takes anything: on a
-    0.1 kg object that is its whole weight. A take is a change after the grab. So the first
-    reading of a contact (the controller's first gate evaluation after entering ``engaged``
-    since the detector last reported no contact) is kept, clipped to ``[0, cap_n]``, and
-    subtracted from every later one of that contact. The cap bounds what a grab read late,
+    0.1 kg object that is its whole weight. The squeeze builds over the grab's first 150 ms or
+    so, and its wobble with it. A take is a change after the grab. So the highest reading of
+    a contact's first ``window_s`` (from the controller's first gate evaluation after entering
+    ``engaged`` since the detector last reported no contact), clipped to ``[0, cap_n]``, is
+    subtracted from every reading of that contact. The cap bounds what a grab read late,
     after the take began, can hide; a lift read downward at the onset is not added.
+    ``window_s = 0``: the first reading alone is the onset.
     """
 
-    __slots__ = ("_onset_n",)
+    __slots__ = ("_onset_n", "_start_s")
 
     def __init__(self) -> None:
         self._onset_n: float | None = None
+        self._start_s = 0.0
 
     @property
     def onset_n(self) -> float | None:
@@ -150,14 +163,23 @@ class OnsetLift:
         """Forget the onset (the contact ended: the next grab is a new one)."""
         self._onset_n = None
 
-    def update(self, carried_n: float, cap_n: float) -> float:
+    def update(
+        self, carried_n: float, cap_n: float, t_s: float = 0.0, window_s: float = 0.0
+    ) -> float:
         """Return the lift [N] gained since the onset: ``carried_n`` (:func:`carried_force_n`)
-        minus the onset's. The first call after :meth:`reset` takes ``carried_n`` as the onset
-        (clipped to ``[0, cap_n]``; a non-finite reading counts as 0) and returns the rest."""
-        if self._onset_n is None:
-            onset = carried_n if math.isfinite(carried_n) else 0.0
-            self._onset_n = min(max(onset, 0.0), cap_n)
-        return carried_n - self._onset_n
+        minus the onset's. The first call after :meth:`reset` starts the onset window at
+        ``t_s`` [s]; less than ``window_s`` after it every reading (clipped to ``[0, cap_n]``, a
+        non-finite one counting as 0) may raise the onset, and the rest is returned."""
+        onset = self._onset_n
+        if onset is None or t_s - self._start_s < window_s:
+            reading = min(max(carried_n, 0.0), cap_n) if math.isfinite(carried_n) else 0.0
+            if onset is None:
+                self._start_s = t_s
+                onset = reading
+            elif reading > onset:
+                onset = reading
+            self._onset_n = onset
+        return carried_n - onset
 
 
 class StepGuard:

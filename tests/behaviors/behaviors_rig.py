@@ -141,6 +141,12 @@ class Rig:
         """Acquire, carry and arrive; return the first output in ``present``."""
         return self.run_until("present", max_s=5.0)
 
-    def to_engaged(self) -> ControllerOutputs:
+    def to_engaged(self, settle: bool = True) -> ControllerOutputs:
+        """Present, then a grab; with ``settle`` the grip then holds still for the gate's onset
+        window (a person's squeeze builds before they take the load): what a test does next
+        is a change after the grab's onset."""
         self.to_present()
-        return self.onset(Gesture.GRAB)
+        out = self.onset(Gesture.GRAB)
+        if settle and self.config.gate.onset_window_s > 0.0:
+            out = self.run(self.config.gate.onset_window_s)[-1]
+        return out

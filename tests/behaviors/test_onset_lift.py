@@ -22,8 +22,11 @@ LIGHT_KG = 0.106  # the object of the dropped episode
 CAP_N = GateThresholds().onset_lift_cap_n
 #: The gate of the dropped episode (the shipped one then): a share of 0.25 and a lift of 1 N
 #: open it, so the light object's onset reading alone would have. Today's shipped gate needs
-#: 2 N of lift, more than this object weighs: these tests are about the onset's discount.
-LIGHT_GATE = replace(GateThresholds(), min_load_share=0.25, min_pull_n=3.0, min_lift_n=1.0)
+#: 2 N of lift, more than this object weighs: these tests are about the onset's discount,
+#: from the first reading (the window's tests give their own).
+LIGHT_GATE = replace(
+    GateThresholds(), min_load_share=0.25, min_pull_n=3.0, min_lift_n=1.0, onset_window_s=0.0
+)
 
 
 def light_rig(make_rig, **gate: float):
@@ -76,6 +79,44 @@ def test_the_onset_is_the_first_reading_clipped_to_the_cap() -> None:
     assert math.isnan(onset.update(math.nan, 1.0)) and onset.onset_n == 0.0
     onset.reset()
     assert onset.update(0.7, 0.0) == pytest.approx(0.7)  # cap 0: the whole lift counts
+
+
+def test_within_the_window_the_highest_reading_is_the_onset() -> None:
+    onset = OnsetLift()
+    assert onset.update(0.1, 1.0, t_s=5.0, window_s=0.2) == 0.0
+    assert onset.update(0.6, 1.0, t_s=5.1, window_s=0.2) == 0.0  # the squeeze builds: onset
+    assert onset.update(0.3, 1.0, t_s=5.15, window_s=0.2) == pytest.approx(-0.3)
+    assert onset.update(1.4, 1.0, t_s=5.19, window_s=0.2) == pytest.approx(0.4)  # the cap
+    assert onset.onset_n == 1.0
+    assert onset.update(2.5, 1.0, t_s=5.2, window_s=0.2) == pytest.approx(1.5)  # window over
+    assert onset.onset_n == 1.0
+    onset.reset()
+    assert onset.update(0.2, 1.0, t_s=6.0, window_s=0.2) == 0.0  # a new contact, a new window
+    assert onset.update(0.9, 1.0, t_s=6.3, window_s=0.2) == pytest.approx(0.7)
+
+
+def test_a_firm_grip_that_wobbles_up_as_it_builds_does_not_release(make_rig) -> None:
+    # Person 1835 of the tuner's seed 7: 0.145 kg, 14.6 N per side; the grab is named while
+    # the squeeze builds and its wobble lifts the object by 2.4 N within 0.2 s, no take yet.
+    # The shipped gate (2 N of lift) released it from the first reading's onset.
+    gate = GateThresholds()
+    rig = make_rig(ControllerConfig())
+    rig.to_present()
+    grab_with(rig, 0.0)
+    for k in range(100):  # 0.2 s: the wobble rises to 2.4 N with the squeeze
+        out = rig.step(**light(min(2.4, 2.4 * k / 75)))
+        assert out.state == "engaged"
+    outs = rig.run(1.0, **light(2.4))  # and stays
+    assert {o.state for o in outs} == {"engaged"}
+    assert outs[-1].gate is not None
+    assert outs[-1].gate.lift_n == pytest.approx(2.4 - gate.onset_lift_cap_n)
+    # The same grip with the first reading as the onset opens the gripper.
+    rig = make_rig(replace(ControllerConfig(), gate=replace(gate, onset_window_s=0.0)))
+    rig.to_present()
+    grab_with(rig, 0.0)
+    outs = [rig.step(**light(min(2.4, 2.4 * k / 75))) for k in range(100)]
+    released = next(o for o in outs if o.state == "releasing")
+    assert released.gate is not None and released.gate.load_share_reached
 
 
 def test_a_grip_whose_wobble_reads_as_the_whole_weight_does_not_release(make_rig) -> None:

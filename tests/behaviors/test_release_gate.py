@@ -31,6 +31,8 @@ T = GateThresholds(min_load_share=0.3, min_pull_n=3.0, dwell_s=0.06, min_lift_n=
         (False, 1.0, 9.0, 20.0, 5.0, False),  # no grab: never
         (True, 0.29, 2.0, 2.99, 1.0, False),  # neither reached
         (True, 0.8, 0.8, 0.0, 1.0, False),  # a light object's share: too few newtons
+        (True, 1.0, 5.0, -1.0, 1.0, False),  # lifted while pushed towards the robot: a touch
+        (True, 1.0, 5.0, -0.99, 1.0, True),  # ... a grip's wobble of less than max_push_n
         (True, math.nan, math.nan, math.nan, 1.0, False),  # unknown values never open
     ],
 )
@@ -56,6 +58,17 @@ def test_verdict_says_why() -> None:
         "pull_reached": True,
         "held_s": 0.07,
     }
+
+
+def test_a_push_from_below_never_opens_whatever_it_lifts() -> None:
+    # A touch at up to 45 deg above the horizontal pushes the object in at least as hard as
+    # it lifts it: the load path stays shut at any lift, and the verdict says which path.
+    for force_n in (1.5, 3.0, 10.0, 30.0):
+        lift, push = force_n * math.sin(math.radians(40)), force_n * math.cos(math.radians(40))
+        verdict = release_gate(GateInputs(True, 1.0, lift, -push, 1.0), T)
+        assert not verdict.release and not verdict.load_share_reached
+    # The pull path is the pull's own: a push never reaches it.
+    assert not release_gate(GateInputs(True, 0.0, 0.0, -9.0, 1.0), T).condition
 
 
 def test_zero_dwell_releases_on_the_first_cycle() -> None:

@@ -52,11 +52,12 @@ p_bump = 0.0
 """
 #: Two settings: the shipped gate (so no third "current" candidate joins), and one that
 #: waits longer than the episode lasts.
-GRID = """
-min_load_share = [0.4]
-min_pull_n = [2.0]
-dwell_s = [0.08, 2.5]
-grace_s = [0.2]
+_SHIPPED = Thresholds.of(load_controller_config(None))
+GRID = f"""
+min_load_share = [{_SHIPPED.min_load_share}]
+min_pull_n = [{_SHIPPED.min_pull_n}]
+dwell_s = [{_SHIPPED.dwell_s}, 2.5]
+grace_s = [{_SHIPPED.grace_s}]
 """
 EPISODES = 3
 SEED = 5
@@ -109,7 +110,7 @@ def test_tuner_picks_the_clearly_better_setting(tuned: tuple[Path, dict, str]) -
     assert config.gestures.grace_s == good["thresholds"]["grace_s"]
     assert (root / "out" / "pareto.png").stat().st_size > 10_000
     report = (root / "out" / "report.md").read_text()
-    assert "dwell 80 ms" in report
+    assert f"dwell {_SHIPPED.dwell_s * 1000:.0f} ms" in report
     assert "## The configuration run now" in report and "is the recommendation" in report
     assert "tune: [" in err  # the progress bar went to stderr
 
@@ -167,7 +168,7 @@ def test_a_grid_file_without_a_dimension_keeps_the_shipped_value(tmp_path: Path)
     base = load_controller_config(None)
     (tmp_path / "grid.toml").write_text(GRID)  # four keys: no min_lift_n
     grid = load_grid(tmp_path / "grid.toml", base)
-    assert grid.min_lift_n == (base.gate.min_lift_n,) and grid.dwell_s == (0.08, 2.5)
+    assert grid.min_lift_n == (base.gate.min_lift_n,) and grid.dwell_s == (_SHIPPED.dwell_s, 2.5)
     (tmp_path / "lift.toml").write_text(GRID + "min_lift_n = [0.5, 0.8]\n")
     assert [c.min_lift_n for c in load_grid(tmp_path / "lift.toml", base).candidates()] == [
         0.5,

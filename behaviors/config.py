@@ -79,7 +79,7 @@ class GateThresholds:
     """
 
     min_load_share: float = 0.1  # [1] share of the payload's weight the person carries
-    min_pull_n: float = 2.5  # [N] horizontal pull away from the robot, base frame
+    min_pull_n: float = 3.0  # [N] horizontal pull away from the robot, base frame
     dwell_s: float = 0.02  # [s] how long the condition must hold
     min_lift_n: float = 2.0  # [N] lift gained since the grab's onset, at least this much
     max_push_n: float = 1.0  # [N] the lift counts only while the push towards the robot is less

@@ -87,11 +87,11 @@ GRID_FIELDS = ("min_load_share", "min_pull_n", "dwell_s", "grace_s", "min_lift_n
 @dataclass(frozen=True)
 class SearchGrid:
     """The candidates: every combination of these values (2 x 2 x 2 x 2 x 2 = 32 by default,
-    around the shipped 0.1 / 2.5 N / 20 ms / 200 ms / 2 N: its share, pull and dwell, a lower
-    lift, and grace on either side). ``min_lift_n`` is there for light objects: a 0.1 kg
-    object carried whole weighs 0.98 N, and a firm grip's wobble lifts a light object by 1-2 N;
-    takers the robot holds on to tug (the population's ``p_insist``), so a 2 N floor costs few
-    kept handovers (docs/tuning.md)."""
+    around the shipped 0.1 / 3 N / 20 ms / 200 ms / 2 N: each of its share, pull, dwell and
+    lift with one neighbour, and grace on either side). ``min_lift_n`` is there for light
+    objects: a 0.1 kg object carried whole weighs 0.98 N, and a firm grip's wobble lifts a
+    light object by 1-2 N; takers the robot holds on to tug (the population's ``p_insist``),
+    so a 2 N floor costs few kept handovers (docs/tuning.md)."""
 
     min_load_share: tuple[float, ...] = (0.1, 0.2)
     min_pull_n: tuple[float, ...] = (2.5, 3.0)

@@ -82,7 +82,7 @@ class GateThresholds:
     min_pull_n: float = 3.0  # [N] horizontal pull away from the robot, base frame
     dwell_s: float = 0.02  # [s] how long the condition must hold
     min_lift_n: float = 2.0  # [N] lift gained since the grab's onset, at least this much
-    max_push_n: float = 1.0  # [N] the lift counts only while the push towards the robot is less
+    max_push_n: float = 1.0  # [N] the lift counts only while pushed towards the robot by less
     onset_lift_cap_n: float = 1.0  # [N] at most this much of the onset's lift is discounted
     onset_window_s: float = 0.2  # [s] the onset is the highest lift read within this
     sensor_step_k: float = 4.0  # [1] a one-cycle change above k x its RMS is a sensor step

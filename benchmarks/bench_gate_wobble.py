@@ -26,6 +26,7 @@ from handover.episode import EpisodeOptions, load_controller_config, run_episode
 from handover.record.cycle import CycleRecord
 from handover.tune.population import load_population, sample_scenario
 from handover.tune.shared import reference_config
+from handover.world.sim_params import load_sim_params
 
 
 def _windowed_max_of_min(values: list[float], n: int) -> float:
@@ -41,7 +42,8 @@ def one_taker(args: tuple[int, int]) -> tuple[float, float, float, float]:
     seed, index = args
     base = load_controller_config(None)
     scenario = sample_scenario(load_population(), index, seed)
-    dwell_n = max(1, round(base.gate.dwell_s / 0.002))
+    period_s = load_sim_params(overrides=scenario.sensor).arm.period_s
+    dwell_n = max(1, round(base.gate.dwell_s / period_s))  # cycles
     lifts: list[list[float]] = [[]]
     pushed: list[list[float]] = [[]]
     pulls: list[list[float]] = [[]]
@@ -65,8 +67,8 @@ def one_taker(args: tuple[int, int]) -> tuple[float, float, float, float]:
         return bool(outputs.done)
 
     config = reference_config(base, base.gestures.grace_s)
-    run_episode(scenario, EpisodeOptions(controller=config, write=False, progress=False,
-                                         observer=observe))  # fmt: skip
+    options = EpisodeOptions(controller=config, write=False, progress=False, observer=observe)
+    run_episode(scenario, options)
 
     def worst(runs: list[list[float]]) -> float:
         found = [_windowed_max_of_min(r, dwell_n) for r in runs]
@@ -92,9 +94,11 @@ def main() -> None:
                 print(f"  {k}/{args.takers} takers", flush=True)
     data = np.array(rows)
     g = base.gate
-    print(f"\n{args.takers} takers of seed {args.seed}; shipped gate: lift {g.min_lift_n} N, "
-          f"pull {g.min_pull_n} N, push < {g.max_push_n} N, dwell {g.dwell_s * 1000:.0f} ms, "
-          f"onset window {g.onset_window_s * 1000:.0f} ms")  # fmt: skip
+    print(
+        f"\n{args.takers} takers of seed {args.seed}; shipped gate: lift {g.min_lift_n} N, "
+        f"pull {g.min_pull_n} N, push < {g.max_push_n} N, dwell {g.dwell_s * 1000:.0f} ms, "
+        f"onset window {g.onset_window_s * 1000:.0f} ms"
+    )
     names = ("lift the gate counts [N]", "lift while pushed [N]", "pull [N]")
     for col, name in enumerate(names):
         v = data[:, col][np.isfinite(data[:, col])]

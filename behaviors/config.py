@@ -76,6 +76,12 @@ class GateThresholds:
     ``onset_window_s``: the squeeze, and its wobble, build over the grab's first 150 ms or so;
     the onset is the highest lift read within this long of the contact's first gate reading
     (0: the first reading alone).
+
+    ``fast_lift_n`` / ``fast_rise_n`` / ``fast_window_s``: the fast take. A take is a
+    deliberate transfer of weight: it rises at several newtons per second, while a grip's own
+    wobble drifts at a fraction of that. So a lift of ``fast_lift_n`` (below ``min_lift_n``)
+    also counts when it rose by at least ``fast_rise_n`` over the last ``fast_window_s`` of
+    the gate's readings (same share and push rules). ``fast_window_s = 0`` switches it off.
     """
 
     min_load_share: float = 0.1  # [1] share of the payload's weight the person carries
@@ -85,6 +91,9 @@ class GateThresholds:
     max_push_n: float = 1.0  # [N] the lift counts only while pushed towards the robot by less
     onset_lift_cap_n: float = 1.0  # [N] at most this much of the onset's lift is discounted
     onset_window_s: float = 0.2  # [s] the onset is the highest lift read within this
+    fast_lift_n: float = 1.0  # [N] a lift this high counts if it rose fast:
+    fast_rise_n: float = 0.5  # [N] ... by at least this (10 N/s)
+    fast_window_s: float = 0.05  # [s] ... over this long (0: no fast path)
     sensor_step_k: float = 4.0  # [1] a one-cycle change above k x its RMS is a sensor step
     sensor_step_min_n: float = 0.5  # [N] ... and above this
 
@@ -96,6 +105,9 @@ class GateThresholds:
         _non_negative(self, "dwell_s")
         _non_negative(self, "onset_lift_cap_n")
         _non_negative(self, "onset_window_s")
+        _non_negative(self, "fast_lift_n")
+        _positive(self, "fast_rise_n")
+        _non_negative(self, "fast_window_s")
         _non_negative(self, "sensor_step_k")
         _positive(self, "sensor_step_min_n")
 

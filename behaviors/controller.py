@@ -27,6 +27,7 @@ from behaviors.release_gate import (
     DwellTracker,
     GateInputs,
     GateVerdict,
+    LiftRise,
     OnsetLift,
     StepGuard,
     away_direction_xy,
@@ -144,6 +145,7 @@ class HandoverController:
         self._safety = SafetyMonitor(config.safety)
         self._dwell = DwellTracker()
         self._onset_lift = OnsetLift()
+        self._lift_rise = LiftRise()
         self._steps = StepGuard(
             config.gate.sensor_step_k, config.gate.sensor_step_min_n, gain=HELD_MASS_GAIN
         )
@@ -387,10 +389,19 @@ class HandoverController:
         lift = self._onset_lift.update(
             carried, thresholds.onset_lift_cap_n, t, thresholds.onset_window_s
         )
+        # A take rises at several N/s, a grip's drift far slower: how fast this lift rose,
+        # once the onset has settled (a building squeeze raises its own wobble fast).
+        if self._onset_lift.settled(t, thresholds.onset_window_s):
+            rise = self._lift_rise.update(lift, t, thresholds.fast_window_s)
+        else:
+            self._lift_rise.reset()
+            rise = math.nan
         direction = away_direction_xy(inp.flange_position_base_m, self.config.person_direction_xy)
         pull = pull_force_n(steps.pull_force(force) if steps.steps else force, direction)
-        held_s = self._dwell.update(t, gate_condition(grab_held, share, lift, pull, thresholds))
-        verdict = release_gate(GateInputs(grab_held, share, lift, pull, held_s), thresholds)
+        held_s = self._dwell.update(
+            t, gate_condition(grab_held, share, lift, pull, thresholds, rise)
+        )
+        verdict = release_gate(GateInputs(grab_held, share, lift, pull, held_s, rise), thresholds)
         if verdict.release:
             self._send("release", t, verdict=verdict)
         return verdict
@@ -433,6 +444,7 @@ class HandoverController:
             self._entered_step = self._step_index
             if new_state == "engaged":
                 self._dwell.reset()
+                self._lift_rise.reset()
                 if self._contact_lapsed:  # a new contact (a revised guess of one keeps its onset)
                     self._onset_lift.reset()
                     self._contact_lapsed = False

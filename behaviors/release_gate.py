@@ -3,21 +3,24 @@
 Human givers begin releasing at the taker's first contact and let go as the taker takes the
 load. The robot's gripper is binary, so the gate opens it once the person shows they carry the
 object: a grab is held AND (the person carries at least ``min_load_share`` of the payload's
-weight and has lifted at least ``min_lift_n`` newtons since the grab's onset without pushing
-the object towards the robot by ``max_push_n`` or more, OR pulls horizontally away from the
-robot with at least ``min_pull_n``) and that has held for ``dwell_s``. See docs/chart.md for
-the reasoning behind the defaults.
+weight and has lifted at least ``min_lift_n`` newtons since the grab's onset, or
+``fast_lift_n`` that rose by ``fast_rise_n`` within ``fast_window_s`` (a take's pace, not a
+grip's drift), without pushing the object towards the robot by ``max_push_n`` or more, OR
+pulls horizontally away from the robot with at least ``min_pull_n``) and that has held for
+``dwell_s``. See docs/chart.md for the reasoning behind the defaults.
 
 :func:`load_share`, :func:`carried_force_n` and :func:`pull_force_n` turn the compensated force
 and the held-mass estimate into the gate's inputs; :class:`OnsetLift` discounts the lift that
 the grip itself makes at the grab's onset (a take is a change after the grab; a firm grip's
-wobble is there from the start); :class:`DwellTracker` measures how long the condition has
+wobble is there from the start); :class:`LiftRise` measures how fast the lift rises;
+:class:`DwellTracker` measures how long the condition has
 held on the loop's clock; :func:`release_gate` decides.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
@@ -37,7 +40,8 @@ class GateInputs(NamedTuple):
     payload's weight the person carries; ``lift_n`` [N]: the upward force the person has added
     since the grab's onset (:class:`OnsetLift`); ``pull_n`` [N]:
     horizontal force away from the robot, base frame; ``held_s`` [s]: how long the condition
-    has held (0 on its first cycle).
+    has held (0 on its first cycle); ``lift_rise_n`` [N]: how much ``lift_n`` rose over the
+    last ``fast_window_s`` (:class:`LiftRise`; NaN while the gate has not read that long).
     """
 
     grab_held: bool
@@ -45,6 +49,7 @@ class GateInputs(NamedTuple):
     lift_n: float
     pull_n: float
     held_s: float
+    lift_rise_n: float = math.nan
 
 
 class GateVerdict(NamedTuple):
@@ -59,38 +64,59 @@ class GateVerdict(NamedTuple):
     pull_n: float
     pull_reached: bool
     held_s: float
+    lift_rise_n: float  # [N] the lift's rise over the fast path's window (NaN: not yet)
 
     def as_dict(self) -> dict[str, float | bool]:
         """Return the verdict as a plain dict (for the recorder's ``gate`` field)."""
         return self._asdict()
 
 
-def _load_ok(load_share: float, lift_n: float, pull_n: float, thresholds: GateThresholds) -> bool:
-    """The load path: share and lift reached while the person does not push the object
+def _load_ok(
+    load_share: float,
+    lift_n: float,
+    pull_n: float,
+    lift_rise_n: float,
+    thresholds: GateThresholds,
+) -> bool:
+    """The load path: the share and the lift reached (``min_lift_n``, or ``fast_lift_n``
+    risen by ``fast_rise_n`` over the fast window) while the person does not push the object
     towards the robot (``-pull_n < max_push_n``): a touch from below pushes it up as well as
     in, and a detector that names it a grab must not read that as a take."""
     return (
         load_share >= thresholds.min_load_share
-        and lift_n >= thresholds.min_lift_n
+        and (
+            lift_n >= thresholds.min_lift_n
+            or (
+                lift_n >= thresholds.fast_lift_n
+                and lift_rise_n >= thresholds.fast_rise_n
+                and thresholds.fast_window_s > 0.0
+            )
+        )
         and -pull_n < thresholds.max_push_n
     )
 
 
 def gate_condition(
-    grab_held: bool, load_share: float, lift_n: float, pull_n: float, thresholds: GateThresholds
+    grab_held: bool,
+    load_share: float,
+    lift_n: float,
+    pull_n: float,
+    thresholds: GateThresholds,
+    lift_rise_n: float = math.nan,
 ) -> bool:
     """Return True when a grab is held and the load (share and the lift since the grab's
-    onset, no push towards the robot) or the pull reaches its minimum. NaN values never
-    satisfy the condition.
+    onset, or a lower lift that rose fast, no push towards the robot) or the pull reaches its
+    minimum. NaN values never satisfy the condition.
     """
     return grab_held and (
-        _load_ok(load_share, lift_n, pull_n, thresholds) or pull_n >= thresholds.min_pull_n
+        _load_ok(load_share, lift_n, pull_n, lift_rise_n, thresholds)
+        or pull_n >= thresholds.min_pull_n
     )
 
 
 def release_gate(state: GateInputs, thresholds: GateThresholds) -> GateVerdict:
     """Return the verdict: release when the condition holds and has held for ``dwell_s``."""
-    share_ok = _load_ok(state.load_share, state.lift_n, state.pull_n, thresholds)
+    share_ok = _load_ok(state.load_share, state.lift_n, state.pull_n, state.lift_rise_n, thresholds)
     pull_ok = state.pull_n >= thresholds.min_pull_n
     condition = state.grab_held and (share_ok or pull_ok)
     return GateVerdict(
@@ -103,6 +129,7 @@ def release_gate(state: GateInputs, thresholds: GateThresholds) -> GateVerdict:
         pull_n=state.pull_n,
         pull_reached=pull_ok,
         held_s=state.held_s,
+        lift_rise_n=state.lift_rise_n,
     )
 
 
@@ -163,6 +190,11 @@ class OnsetLift:
         """Forget the onset (the contact ended: the next grab is a new one)."""
         self._onset_n = None
 
+    def settled(self, t_s: float, window_s: float) -> bool:
+        """True once the onset can no longer change: ``window_s`` [s] after the contact's
+        first reading (:meth:`update` at ``t_s`` uses the same boundary)."""
+        return self._onset_n is not None and not t_s - self._start_s < window_s
+
     def update(
         self, carried_n: float, cap_n: float, t_s: float = 0.0, window_s: float = 0.0
     ) -> float:
@@ -180,6 +212,49 @@ class OnsetLift:
                 onset = reading
             self._onset_n = onset
         return carried_n - onset
+
+
+class LiftRise:
+    """How much the gate's lift rose over the last ``window_s`` of its readings.
+
+    A take moves weight from the gripper to the hand at several newtons per second (the
+    simulated population's takes rise over 0.2-0.9 s); the wobble of a grip that takes nothing
+    drifts at a fraction of that. The rise is the newest lift minus the newest reading at least
+    ``window_s`` older (on a regular cycle: exactly that many cycles back), and NaN until the
+    gate has read that long since :meth:`reset`. The controller resets it on entering
+    ``engaged`` (as the dwell) and while the grab's onset window is open: a squeeze that
+    builds raises its own wobble quickly (person 1835 of seed 7: 2.4 N in 150 ms), so only
+    a rise after the onset has settled is a take's.
+    """
+
+    __slots__ = ("_t_s", "_lift_n")
+
+    def __init__(self) -> None:
+        self._t_s: deque[float] = deque()
+        self._lift_n: deque[float] = deque()
+
+    def reset(self) -> None:
+        """Forget the readings (a new stay in ``engaged``)."""
+        self._t_s.clear()
+        self._lift_n.clear()
+
+    def update(self, lift_n: float, t_s: float, window_s: float) -> float:
+        """Push this cycle's lift [N] at ``t_s`` [s]; return its rise [N] over ``window_s``
+        (NaN before a reading that old, or for a non-positive window)."""
+        times, lifts = self._t_s, self._lift_n
+        times.append(t_s)
+        lifts.append(lift_n)
+        if window_s <= 0.0:
+            times.popleft()
+            lifts.popleft()
+            return math.nan
+        # Keep the newest reading at least window_s old at the front, and nothing older.
+        while len(times) > 1 and t_s - times[1] >= window_s - DWELL_SLACK_S:
+            times.popleft()
+            lifts.popleft()
+        if t_s - times[0] >= window_s - DWELL_SLACK_S:
+            return lift_n - lifts[0]
+        return math.nan
 
 
 class StepGuard:

@@ -9,6 +9,10 @@ count (``-pull < max_push_n``) and, separately, the cycles it stops (a touch fro
 that the detector named a grab). The release gate opens an object nobody has taken when the
 first figure reaches ``min_lift_n`` (with the share) or a pull reaches ``min_pull_n``: the
 percentiles say how much margin the shipped thresholds keep over the grips' own wobble.
+The fast take (a lift of ``fast_lift_n`` that rose by ``fast_rise_n`` within
+``fast_window_s``) gets two figures, each held for the dwell among the counted cycles: the
+highest rise while the lift is at least ``fast_lift_n`` (its margin under ``fast_rise_n``)
+and the highest lift while the rise is at least ``fast_rise_n`` (under ``fast_lift_n``).
 
     .venv/bin/python benchmarks/bench_gate_wobble.py [--takers N] [--seed S] [--workers K]
 """
@@ -37,8 +41,9 @@ def _windowed_max_of_min(values: list[float], n: int) -> float:
     return float(windows.min(axis=1).max())
 
 
-def one_taker(args: tuple[int, int]) -> tuple[float, float, float, float]:
-    """(counted lift, lift while pushed, pull, mass [kg]) before the take of taker ``index``."""
+def one_taker(args: tuple[int, int]) -> tuple[float, float, float, float, float, float]:
+    """(counted lift, lift while pushed, pull, fast rise, fast lift, mass [kg]) before the
+    take of taker ``index``."""
     seed, index = args
     base = load_controller_config(None)
     scenario = sample_scenario(load_population(), index, seed)
@@ -47,6 +52,8 @@ def one_taker(args: tuple[int, int]) -> tuple[float, float, float, float]:
     lifts: list[list[float]] = [[]]
     pushed: list[list[float]] = [[]]
     pulls: list[list[float]] = [[]]
+    fast_rises: list[list[float]] = [[]]  # the rise where the lift reaches fast_lift_n
+    fast_lifts: list[list[float]] = [[]]  # the lift where the rise reaches fast_rise_n
 
     def cut(runs: list[list[float]]) -> None:
         if runs[-1]:
@@ -56,14 +63,23 @@ def one_taker(args: tuple[int, int]) -> tuple[float, float, float, float]:
         take = (record.truth or {}).get("take_start_s")
         gate = record.gate
         if gate is None or not gate["grab_held"] or (take is not None and record.t_s >= take):
-            for runs in (lifts, pushed, pulls):
+            for runs in (lifts, pushed, pulls, fast_rises, fast_lifts):
                 cut(runs)
             return bool(outputs.done)
         pull = float(gate["pull_n"])
         pulls[-1].append(pull)
-        counted, other = (lifts, pushed) if -pull < base.gate.max_push_n else (pushed, lifts)
-        counted[-1].append(float(gate["lift_n"]))
-        cut(other)
+        lift, rise = float(gate["lift_n"]), float(gate["lift_rise_n"])
+        if -pull < base.gate.max_push_n:
+            lifts[-1].append(lift)
+            cut(pushed)
+            # NaN (no rise yet) and the masked cycles hold nothing: -inf breaks no window.
+            ok_lift, ok_rise = lift >= base.gate.fast_lift_n, rise >= base.gate.fast_rise_n
+            fast_rises[-1].append(rise if ok_lift and math.isfinite(rise) else -math.inf)
+            fast_lifts[-1].append(lift if ok_rise else -math.inf)
+        else:
+            pushed[-1].append(lift)
+            for runs in (lifts, fast_rises, fast_lifts):
+                cut(runs)
         return bool(outputs.done)
 
     config = reference_config(base, base.gestures.grace_s)
@@ -75,7 +91,14 @@ def one_taker(args: tuple[int, int]) -> tuple[float, float, float, float]:
         found = [v for v in found if math.isfinite(v)]
         return max(found) if found else math.nan
 
-    return worst(lifts), worst(pushed), worst(pulls), scenario.payload.mass_kg
+    return (
+        worst(lifts),
+        worst(pushed),
+        worst(pulls),
+        worst(fast_rises),
+        worst(fast_lifts),
+        scenario.payload.mass_kg,
+    )
 
 
 def main() -> None:
@@ -97,9 +120,16 @@ def main() -> None:
     print(
         f"\n{args.takers} takers of seed {args.seed}; shipped gate: lift {g.min_lift_n} N, "
         f"pull {g.min_pull_n} N, push < {g.max_push_n} N, dwell {g.dwell_s * 1000:.0f} ms, "
-        f"onset window {g.onset_window_s * 1000:.0f} ms"
+        f"onset window {g.onset_window_s * 1000:.0f} ms; fast take: {g.fast_lift_n} N risen by "
+        f"{g.fast_rise_n} N within {g.fast_window_s * 1000:.0f} ms"
     )
-    names = ("lift the gate counts [N]", "lift while pushed [N]", "pull [N]")
+    names = (
+        "lift the gate counts [N]",
+        "lift while pushed [N]",
+        "pull [N]",
+        f"rise, lift >= {g.fast_lift_n} N",
+        f"lift, rise >= {g.fast_rise_n} N",
+    )
     for col, name in enumerate(names):
         v = data[:, col][np.isfinite(data[:, col])]
         if not len(v):
@@ -110,7 +140,7 @@ def main() -> None:
     lift = data[:, 0]
     over = np.flatnonzero(np.isfinite(lift) & (lift >= 0.75 * g.min_lift_n))
     for i in over[np.argsort(-lift[over])]:
-        print(f"  taker {i}: {lift[i]:.2f} N held {g.dwell_s * 1000:.0f} ms, {data[i, 3]:.3f} kg")
+        print(f"  taker {i}: {lift[i]:.2f} N held {g.dwell_s * 1000:.0f} ms, {data[i, 5]:.3f} kg")
 
 
 if __name__ == "__main__":

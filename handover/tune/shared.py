@@ -6,8 +6,8 @@ release gate's verdict (the chart's ``gate_allows`` guard in ``engaged``) and th
 timeline and does not react to the robot until the object is taken. So per person and grace
 value the tuner runs ONE reference episode whose gate can never release
 (:func:`reference_config`), records each cycle's chart state, the chart events, the gate's
-inputs (grab held, load share, lift, pull) and the person's ground truth, and replays every
-candidate's gate over those cycles exactly as the controller evaluates it
+inputs (grab held, load share, lift, pull, the lift's rise) and the person's ground truth,
+and replays every candidate's gate over those cycles exactly as the controller evaluates it
 (:class:`GateReplay`: the condition for its thresholds, the dwell with its resets on
 entering ``engaged``, :func:`behaviors.release_gate.release_gate` for the verdict).
 
@@ -62,7 +62,13 @@ def reference_config(base: ControllerConfig, grace_s: float) -> ControllerConfig
     of :data:`NEVER_N`, far above the force limit at which the safety rules fault first."""
     # Every other gate field (dwell, the onset-lift cap) stays the base's: the reference's
     # recorded gate inputs are then the ones each candidate's own episode would see.
-    gate = replace(base.gate, min_load_share=1.0, min_pull_n=NEVER_N, min_lift_n=NEVER_N)
+    gate = replace(
+        base.gate,
+        min_load_share=1.0,
+        min_pull_n=NEVER_N,
+        min_lift_n=NEVER_N,
+        fast_lift_n=NEVER_N,
+    )
     return replace(base, gate=gate, gestures=replace(base.gestures, grace_s=grace_s))
 
 
@@ -108,19 +114,22 @@ class GateReplay:
         k: int,
         t_s: float,
         entered_engaged: bool,
-        gate: tuple[bool, float, float, float] | None,
+        gate: tuple[bool, float, float, float, float] | None,
     ) -> bool:
-        """Cycle ``k`` (``gate``: the gate's inputs grab held, load share, lift [N], pull [N]
-        if the controller evaluated it); returns True on the cycle this candidate releases."""
+        """Cycle ``k`` (``gate``: the gate's inputs grab held, load share, lift [N], pull [N],
+        the lift's rise [N] if the controller evaluated it); returns True on the cycle this
+        candidate releases."""
         if self.release_k is not None:
             return False
         if entered_engaged:  # (re-)entered this cycle, before the gate ran: the dwell resets
             self._dwell.reset()
         if gate is None:
             return False
-        grab, share, lift, pull = gate
-        held_s = self._dwell.update(t_s, gate_condition(grab, share, lift, pull, self.thresholds))
-        if release_gate(GateInputs(grab, share, lift, pull, held_s), self.thresholds).release:
+        grab, share, lift, pull, rise = gate
+        condition = gate_condition(grab, share, lift, pull, self.thresholds, rise)
+        held_s = self._dwell.update(t_s, condition)
+        verdict = release_gate(GateInputs(grab, share, lift, pull, held_s, rise), self.thresholds)
+        if verdict.release:
             self.release_k = k
             return True
         return False
@@ -193,10 +202,15 @@ class ReferenceRun:
         self.n_cycles = n_cycles  # the episode's control cycles at most (its time limit)
         self.delay_s = delay_s
         self.period_s = period_s
-        self.replays = {c: GateReplay(gate) for c, (gate, _) in candidates.items()}
+        # Candidates that differ only in grace share one replay: same gate, same verdicts.
+        unique: dict[GateThresholds, GateReplay] = {}
+        for gate, _ in candidates.values():
+            if gate not in unique:
+                unique[gate] = GateReplay(gate)
+        self.replays = {c: unique[gate] for c, (gate, _) in candidates.items()}
         self.grace_of = {c: grace for c, (_, grace) in candidates.items()}
         self.watches = {g: GraceWatch(g, reference_grace_s) for g in set(self.grace_of.values())}
-        self._live = list(self.replays.values())  # not released yet
+        self._live = list(unique.values())  # not released yet
         self._watching = [w for g, w in self.watches.items() if g != reference_grace_s]
         self.t_s: list[float] = []
         self.state: list[str] = []
@@ -231,6 +245,7 @@ class ReferenceRun:
                     float(g["load_share"]),
                     float(g["lift_n"]),
                     float(g["pull_n"]),
+                    float(g["lift_rise_n"]),
                 )
             entered = "grab" in sent  # only a transition into engaged accepts it
             for replay in self._live:

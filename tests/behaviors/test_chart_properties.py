@@ -141,7 +141,7 @@ CHART_EVENTS = sorted(
 def test_only_a_release_with_the_gates_verdict_enters_releasing(events: list) -> None:
     """Any event sequence, with every release carrying a closed verdict (or none)."""
     chart = HandoverChart(CFG, (0.3, 0.0, 0.3), (0.6, 0.0, 0.3))
-    closed_verdict = GateVerdict(False, True, True, 0.9, 9.0, True, 9.0, True, 0.05)
+    closed_verdict = GateVerdict(False, True, True, 0.9, 9.0, True, 9.0, True, 0.05, 0.0)
     for i, event in enumerate(events):
         kwargs: dict[str, Any] = {"cue_direction_xy": (1.0, 0.0), "reason": "test"}
         if event == "release" and i % 2:

@@ -31,7 +31,7 @@ PATHS["slipping"] = PATHS["grab_lapsed"] + [("slip", {})]
 
 
 def _verdict(release: bool) -> GateVerdict:
-    return GateVerdict(release, release, True, 0.5, 2.0, release, 0.0, False, 0.1)
+    return GateVerdict(release, release, True, 0.5, 2.0, release, 0.0, False, 0.1, 0.0)
 
 
 PATHS["releasing"] = PATHS["engaged"] + [("release", {"verdict": _verdict(True)})]

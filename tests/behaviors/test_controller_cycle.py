@@ -10,6 +10,7 @@ from behaviors_rig import HANDOVER_M, HOME_M, PAYLOAD_KG, Rig
 
 from behaviors.commands import Hold, MoveTo, Resume, Stop
 from behaviors.config import ControllerConfig, Timeouts
+from behaviors.controller import ControllerOutputs
 from perception.gestures import Gesture, GestureEvent
 
 
@@ -236,6 +237,42 @@ def test_a_push_from_below_that_lifts_the_object_does_not_release(make_rig: type
     rig.ramp_force([0.0, 0.0, 3.0], held_mass_kg=lifted_kg)
     out = rig.run_until("releasing", max_s=0.5, held_mass_kg=lifted_kg)
     assert out.gate is not None and out.gate.load_share_reached
+
+
+def _lift_over(rig: Rig, lift_n: float, duration_s: float) -> list[ControllerOutputs]:
+    """Raise the lift from 0 to ``lift_n`` [N] linearly over ``duration_s``, then hold it."""
+    outs: list[ControllerOutputs] = []
+    n = round(duration_s / 0.002)
+    for k in range(1, n + 1):
+        outs.append(rig.step(held_mass_kg=PAYLOAD_KG - lift_n * k / n / 9.81))
+    return outs
+
+
+def test_a_lift_under_the_floor_that_rises_at_a_takes_pace_releases(make_rig: type[Rig]) -> None:
+    # 1.3 N in 0.1 s (13 N/s): under the 2 N floor, but a take's pace.
+    rig = make_rig()
+    rig.to_engaged()
+    outs = _lift_over(rig, 1.3, 0.1)
+    outs += rig.run(0.2, held_mass_kg=PAYLOAD_KG - 1.3 / 9.81)
+    released = next(o for o in outs if o.state == "releasing")
+    gate = released.gate
+    assert gate is not None and gate.load_share_reached and gate.lift_n < 2.0
+    assert gate.lift_rise_n >= rig.config.gate.fast_rise_n
+
+
+def test_a_lift_that_drifts_up_slowly_needs_the_full_floor(make_rig: type[Rig]) -> None:
+    # A grip's wobble: 1.8 N over 0.6 s (3 N/s), then held: never 0.6 N in 0.1 s.
+    rig = make_rig()
+    rig.to_engaged()
+    outs = _lift_over(rig, 1.8, 0.6)
+    outs += rig.run(1.0, held_mass_kg=PAYLOAD_KG - 1.8 / 9.81)
+    assert {o.state for o in outs} == {"engaged"}
+    # With the fast take switched off, the same quick 1.3 N does not release either.
+    off = replace(rig.config.gate, fast_window_s=0.0)
+    rig = make_rig(replace(rig.config, gate=off))
+    rig.to_engaged()
+    outs = _lift_over(rig, 1.3, 0.1) + rig.run(0.5, held_mass_kg=PAYLOAD_KG - 1.3 / 9.81)
+    assert {o.state for o in outs} == {"engaged"}
 
 
 def test_pull_towards_the_robot_does_not_release(make_rig: type[Rig]) -> None:

@@ -11,6 +11,7 @@ from behaviors.config import GateThresholds
 from behaviors.release_gate import (
     DwellTracker,
     GateInputs,
+    LiftRise,
     StepGuard,
     away_direction_xy,
     gate_condition,
@@ -45,7 +46,7 @@ def test_release_rule(
 
 
 def test_verdict_says_why() -> None:
-    verdict = release_gate(GateInputs(True, 0.1, 0.5, 4.0, 0.07), T)
+    verdict = release_gate(GateInputs(True, 0.1, 0.5, 4.0, 0.07, 0.25), T)
     assert verdict.pull_reached and not verdict.load_share_reached
     assert verdict.as_dict() == {
         "release": True,
@@ -57,7 +58,59 @@ def test_verdict_says_why() -> None:
         "pull_n": 4.0,
         "pull_reached": True,
         "held_s": 0.07,
+        "lift_rise_n": 0.25,
     }
+
+
+#: 2 N of lift, or 1 N that rose by 0.6 N within 0.1 s (6 N/s).
+FAST = GateThresholds(
+    min_load_share=0.1,
+    min_pull_n=3.0,
+    dwell_s=0.02,
+    min_lift_n=2.0,
+    fast_lift_n=1.0,
+    fast_rise_n=0.6,
+    fast_window_s=0.1,
+)
+
+
+@pytest.mark.parametrize(
+    ("share", "lift", "pull", "rise", "ok"),
+    [
+        (0.5, 1.2, 0.0, 0.6, True),  # a take's pace: 6 N/s
+        (0.5, 1.2, 0.0, 0.59, False),  # a slower rise needs the full floor
+        (0.5, 1.99, 0.0, 0.0, False),  # ... which a drift to just under 2 N is not
+        (0.5, 0.99, 0.0, 5.0, False),  # fast, but too little lifted
+        (0.5, 1.2, 0.0, math.nan, False),  # not read for a window yet
+        (0.5, 1.2, -1.0, 0.9, False),  # pushed towards the robot: a touch from below
+        (0.09, 1.2, 0.0, 0.9, False),  # the share rule still holds
+    ],
+)
+def test_the_fast_take_counts_a_lower_lift_that_rose_fast(
+    share: float, lift: float, pull: float, rise: float, ok: bool
+) -> None:
+    verdict = release_gate(GateInputs(True, share, lift, pull, 0.02, rise), FAST)
+    assert verdict.load_share_reached is ok and verdict.release is ok
+    assert gate_condition(True, share, lift, pull, FAST, rise) is ok
+    assert not release_gate(GateInputs(False, share, lift, pull, 1.0, rise), FAST).release
+
+
+def test_a_zero_window_switches_the_fast_take_off() -> None:
+    off = GateThresholds(min_lift_n=2.0, fast_window_s=0.0)
+    assert not release_gate(GateInputs(True, 0.5, 1.5, 0.0, 1.0, 1.5), off).release
+    assert release_gate(GateInputs(True, 0.5, 2.0, 0.0, 1.0, math.nan), off).release
+
+
+def test_the_rise_is_the_lift_gained_over_the_window() -> None:
+    rise = LiftRise()
+    lifts = [0.0, 0.1, 0.3, 0.6, 1.0, 1.5, 1.6]
+    out = [rise.update(v, 0.01 * k, 0.03) for k, v in enumerate(lifts)]
+    assert all(math.isnan(v) for v in out[:3])  # not read for 30 ms yet
+    assert out[3:] == pytest.approx([0.6, 0.9, 1.2, 1.0])  # three cycles back
+    rise.reset()
+    assert math.isnan(rise.update(2.0, 0.07, 0.03))  # a new stay: from scratch
+    assert rise.update(2.2, 0.11, 0.03) == pytest.approx(0.2)  # a late cycle: 40 ms back
+    assert math.isnan(LiftRise().update(1.0, 0.0, 0.0))  # no window, no rise
 
 
 def test_a_push_from_below_never_opens_whatever_it_lifts() -> None:

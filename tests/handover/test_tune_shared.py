@@ -191,7 +191,13 @@ def _feed(run: ReferenceRun, cycles: int, **change: object) -> list[bool]:
     for k in range(cycles):
         engaged = k >= 10
         state = change.get(f"state_{k}", "engaged" if engaged else "present")
-        gate = {"grab_held": True, "load_share": 0.5, "lift_n": 5.0, "pull_n": 0.0}
+        gate = {
+            "grab_held": True,
+            "load_share": 0.5,
+            "lift_n": 5.0,
+            "pull_n": 0.0,
+            "lift_rise_n": 0.0,
+        }
         holding = change.get(f"holding_{k}", k >= 60)
         record = SimpleNamespace(
             t_s=(STEP0 + k) * PERIOD_S,

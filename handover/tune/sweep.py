@@ -87,8 +87,11 @@ GRID_FIELDS = ("min_load_share", "min_pull_n", "dwell_s", "grace_s", "min_lift_n
 @dataclass(frozen=True)
 class SearchGrid:
     """The candidates: every combination of these values (2 x 2 x 2 x 2 x 2 = 32 by default,
-    around the shipped 0.1 / 3 N / 20 ms / 200 ms / 2 N: each of its share, pull, dwell and
-    lift with one neighbour, and grace on either side). ``min_lift_n`` is there for light
+    around the shipped 0.1 / 3 N / 20 ms / 200 ms / 2 N: each of its five values with one
+    neighbour, so the shipped gate is one of them). Grace has changed no result by more than
+    a millisecond in any sweep, but every grace value costs its own reference episode for the
+    fifth of the takers whose grab lapses: with the shipped value in the grid those need two,
+    not three (``current`` no longer adds one). ``min_lift_n`` is there for light
     objects: a 0.1 kg object carried whole weighs 0.98 N, and a firm grip's wobble lifts a
     light object by 1-2 N; takers the robot holds on to tug (the population's ``p_insist``),
     so a 2 N floor costs few kept handovers (docs/tuning.md)."""
@@ -96,7 +99,7 @@ class SearchGrid:
     min_load_share: tuple[float, ...] = (0.1, 0.2)
     min_pull_n: tuple[float, ...] = (2.5, 3.0)
     dwell_s: tuple[float, ...] = (0.02, 0.04)
-    grace_s: tuple[float, ...] = (0.15, 0.3)
+    grace_s: tuple[float, ...] = (0.2, 0.3)
     min_lift_n: tuple[float, ...] = (1.5, 2.0)
 
     def __post_init__(self) -> None:

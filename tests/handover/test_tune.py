@@ -181,7 +181,10 @@ def test_a_grid_file_without_a_dimension_keeps_the_shipped_value(tmp_path: Path)
 def test_the_configuration_run_now_joins_the_candidates_once() -> None:
     base = load_controller_config(None)
     shipped = Thresholds.of(base)
-    grid = SearchGrid()  # brackets the shipped gate without containing it
+    # The default grid holds the shipped gate: it is measured once, at its grid index.
+    default = SearchGrid().candidates()
+    assert with_current(default, base) == (tuple(default), default.index(shipped))
+    grid = SearchGrid(grace_s=(0.15, 0.3))  # brackets the shipped gate without containing it
     assert shipped not in grid.candidates()
     candidates, current = with_current(grid.candidates(), base)
     assert len(candidates) == 33 and current == 32 and candidates[current] == shipped

@@ -241,13 +241,11 @@ class LiftRise:
     def update(self, lift_n: float, t_s: float, window_s: float) -> float:
         """Push this cycle's lift [N] at ``t_s`` [s]; return its rise [N] over ``window_s``
         (NaN before a reading that old, or for a non-positive window)."""
+        if window_s <= 0.0:
+            return math.nan
         times, lifts = self._t_s, self._lift_n
         times.append(t_s)
         lifts.append(lift_n)
-        if window_s <= 0.0:
-            times.popleft()
-            lifts.popleft()
-            return math.nan
         # Keep the newest reading at least window_s old at the front, and nothing older.
         while len(times) > 1 and t_s - times[1] >= window_s - DWELL_SLACK_S:
             times.popleft()

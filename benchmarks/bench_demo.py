@@ -9,6 +9,9 @@ writer process, on the other core, is not in it); then the medians over scenario
 Wall-clock figures depend on the machine's load: compare ratios within one run.
 
     .venv/bin/python benchmarks/bench_demo.py [--record] [--repeat N]
+
+With ``--repeat N`` the scenarios run in N rounds (every scenario once per round) and each
+figure is the scenario's median over the rounds.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import statistics
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -41,39 +45,45 @@ def main() -> None:
     cpu_rtfs: list[float] = []
     passed = 0
     names = shipped_scenarios()
-    print(
-        f"{'scenario':18s} {'outcome':9s} {'expect':9s} {'latency':>8s} "
-        f"{'p50 us':>7s} {'p99 us':>7s} {'max us':>8s} {'rtf':>6s} {'cpu rtf':>7s}"
-    )
+    runs: dict[str, list[dict[str, Any]]] = {name: [] for name in names}
+    cpu_rtf_runs: dict[str, list[float]] = {name: [] for name in names}
     with tempfile.TemporaryDirectory() as tmp:
-        for name in names:
-            runs = []
-            cpu_rtf_runs = []
-            for k in range(args.repeat):
+        # Rounds over every scenario, not each scenario's repeats in a row: the machine's
+        # speed drifts over tens of seconds, and a slow spell should not land on one scenario.
+        for k in range(args.repeat):
+            for name in names:
                 out = Path(tmp) / f"{name}-{k}"
                 options = EpisodeOptions(out_dir=out, write=args.record, progress=False)
                 clock = _CpuClock()
                 options = dataclasses.replace(options, observer=clock)
-                runs.append(run_episode(load_scenario(name), options))
-                cpu_rtf_runs.append(clock.rtf())
-            s = runs[0]
-            rtf = statistics.median(r["rtf"] for r in runs)
-            cpu_rtf = statistics.median(cpu_rtf_runs)
-            cpu_rtfs.append(cpu_rtf)
-            p99 = statistics.median(r["cycle_time_us"]["p99"] for r in runs)
-            passed += s["passed"]
-            lat = s["release_latency_s"]
-            if s["expected"] == "released" and lat is not None:
-                latencies.append(lat)
-            p99s.append(p99)
-            cpu_p99s.append(statistics.median(r["cycle_cpu_us"]["p99"] for r in runs))
-            rtfs.append(rtf)
-            lat_txt = f"{lat * 1e3:6.0f}ms" if lat is not None else "     -  "
-            c = s["cycle_time_us"]
-            print(
-                f"{name:18s} {s['outcome']:9s} {s['expected']:9s} {lat_txt:>8s} "
-                f"{c['p50']:7.0f} {p99:7.0f} {c['max']:8.0f} {rtf:6.1f} {cpu_rtf:7.1f}"
-            )
+                runs[name].append(run_episode(load_scenario(name), options))
+                cpu_rtf_runs[name].append(clock.rtf())
+            if args.repeat > 1:
+                round_rtf = statistics.median(runs[n][-1]["rtf"] for n in names)
+                print(f"  round {k + 1}: median real-time factor {round_rtf:.1f}x", flush=True)
+    print(
+        f"{'scenario':18s} {'outcome':9s} {'expect':9s} {'latency':>8s} "
+        f"{'p50 us':>7s} {'p99 us':>7s} {'max us':>8s} {'rtf':>6s} {'cpu rtf':>7s}"
+    )
+    for name in names:
+        s = runs[name][0]
+        rtf = statistics.median(r["rtf"] for r in runs[name])
+        cpu_rtf = statistics.median(cpu_rtf_runs[name])
+        cpu_rtfs.append(cpu_rtf)
+        p99 = statistics.median(r["cycle_time_us"]["p99"] for r in runs[name])
+        passed += s["passed"]
+        lat = s["release_latency_s"]
+        if s["expected"] == "released" and lat is not None:
+            latencies.append(lat)
+        p99s.append(p99)
+        cpu_p99s.append(statistics.median(r["cycle_cpu_us"]["p99"] for r in runs[name]))
+        rtfs.append(rtf)
+        lat_txt = f"{lat * 1e3:6.0f}ms" if lat is not None else "     -  "
+        c = s["cycle_time_us"]
+        print(
+            f"{name:18s} {s['outcome']:9s} {s['expected']:9s} {lat_txt:>8s} "
+            f"{c['p50']:7.0f} {p99:7.0f} {c['max']:8.0f} {rtf:6.1f} {cpu_rtf:7.1f}"
+        )
     print(f"\npassed {passed}/{len(names)}")
     if latencies:
         print(

@@ -15,7 +15,8 @@ Prints, measured in one run on this machine (one torch thread):
   is importable, the compensated wrench of the simulated UR5e moving through Ruckig
   trajectories (see bench_detector_arm in this file).
 
-Usage: ``python benchmarks/bench_detector.py [--minutes M] [--quiet-minutes Q]``.
+Usage: ``python benchmarks/bench_detector.py [--minutes M] [--quiet-minutes Q] [--arm-minutes A]
+[--model PATH] [--subjects 1,2,...] [--set FIELD=VALUE ...]``.
 """
 
 from __future__ import annotations
@@ -210,6 +211,11 @@ def main() -> None:
     parser.add_argument("--arm-minutes", type=float, default=10.0, help="moving arm, 0: skip")
     parser.add_argument("--model", help="model file (default: the shipped model)")
     parser.add_argument(
+        "--subjects",
+        help="comma-separated subject ids to record (default: the model's test subjects); "
+        "to compare two models, give subjects neither trained on",
+    )
+    parser.add_argument(
         "--set", nargs="*", default=[], metavar="FIELD=VALUE", help="DetectorConfig overrides"
     )
     args = parser.parse_args()
@@ -218,6 +224,8 @@ def main() -> None:
     training = model.header.training
     seed = int(training.get("seed", 0))
     test_ids = [int(i) for i in training.get("subjects", {}).get("test", [])]
+    if args.subjects:
+        test_ids = [int(i) for i in args.subjects.split(",")]
     recs = [r for i in test_ids for r in subject_recordings(seed, i, args.minutes, round_index=5)]
 
     t = timing(model, recs[0])

@@ -51,7 +51,7 @@ class TrainingConfig:
     sample_rate_hz: float = 500.0
     hop_s: float = 0.02
     input_channels: int = 3  # 3: force only; 6: force and torque
-    train_per_class: int = 4000
+    train_per_class: int = 16000  # 4000 until session 9 (24 subjects)
     eval_per_class: int = 600
     early_s: float = 0.3
     early_weight: float = 4.0
@@ -299,12 +299,17 @@ def with_accuracy(model: DetectorModel, test: Windows, name: str = "test") -> De
 
 @dataclass(frozen=True, kw_only=True)
 class DataConfig:
-    """The default training data: simulated subjects, split by subject."""
+    """The default training data: simulated subjects, split by subject.
 
-    n_subjects: int = 24
+    192 subjects since session 9 (24 before): on subjects neither model trained on, the
+    larger crowd names slips sooner and half as many taps, touches and slips a grab
+    (docs/detector.md). Subject ``i`` is the same person whatever the count.
+    """
+
+    n_subjects: int = 192
     minutes_per_subject: float = 2.0
-    test_subjects: int = 4
-    val_subjects: int = 4
+    test_subjects: int = 8
+    val_subjects: int = 8
 
     def __post_init__(self) -> None:
         if self.test_subjects < 1 or self.val_subjects < 1:

@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--windows",
         type=int,
         metavar="N",
-        help="training windows per label (default: the shipped model's, 4000)",
+        help="training windows per label (default: the shipped model's, 16000)",
     )
     parser.add_argument(
         "--torques",

@@ -67,6 +67,11 @@ class GateThresholds:
     within the grip's and the sensor's noise, from opening the gate on its own.
     ``max_push_n``: a hand pushing the object up and into the gripper (a touch from below,
     which the detector may name a grab) lifts it without taking it; a taker lifts or pulls.
+    ``max_push_per_lift``: a firm grip's net force wanders by a newton or so horizontally as
+    well, towards the robot too, and that held the lift of a real take back (a take lifts
+    straight up); so the push may also reach this share of the lift. A touch from below
+    within 45 deg of the horizontal pushes at least as much as it lifts: below 1 it still
+    counts only while its push (and so its lift) stays under ``max_push_n``.
 
     ``onset_lift_cap_n``: the lift the controller already reads when it enters ``engaged`` is
     the grip's own doing (a firm squeeze's contact forces wander in direction, so the net force
@@ -89,6 +94,7 @@ class GateThresholds:
     dwell_s: float = 0.02  # [s] how long the condition must hold
     min_lift_n: float = 2.0  # [N] lift gained since the grab's onset, at least this much
     max_push_n: float = 1.0  # [N] the lift counts only while pushed towards the robot by less
+    max_push_per_lift: float = 0.5  # [1] ... or by less than this share of the lift
     onset_lift_cap_n: float = 1.0  # [N] at most this much of the onset's lift is discounted
     onset_window_s: float = 0.2  # [s] the onset is the highest lift read within this
     fast_lift_n: float = 1.0  # [N] a lift this high counts if it rose fast:
@@ -102,6 +108,11 @@ class GateThresholds:
         _positive(self, "min_pull_n")
         _non_negative(self, "min_lift_n")
         _positive(self, "max_push_n")
+        _non_negative(self, "max_push_per_lift")
+        if not self.max_push_per_lift < 1.0:  # at 1 a 45 deg touch from below counts
+            raise ParameterError(
+                "max_push_per_lift", self.max_push_per_lift, "must be < 1 (a touch from below)"
+            )
         _non_negative(self, "dwell_s")
         _non_negative(self, "onset_lift_cap_n")
         _non_negative(self, "onset_window_s")

@@ -80,8 +80,9 @@ def _load_ok(
 ) -> bool:
     """The load path: the share and the lift reached (``min_lift_n``, or ``fast_lift_n``
     risen by ``fast_rise_n`` over the fast window) while the person does not push the object
-    towards the robot (``-pull_n < max_push_n``): a touch from below pushes it up as well as
-    in, and a detector that names it a grab must not read that as a take."""
+    towards the robot by ``max_push_n`` or ``max_push_per_lift`` of the lift, whichever is
+    larger: a touch from below pushes it up as well as in, and a detector that names it a
+    grab must not read that as a take."""
     return (
         load_share >= thresholds.min_load_share
         and (
@@ -92,8 +93,15 @@ def _load_ok(
                 and thresholds.fast_window_s > 0.0
             )
         )
-        and -pull_n < thresholds.max_push_n
+        and not pushed(lift_n, pull_n, thresholds)
     )
+
+
+def pushed(lift_n: float, pull_n: float, thresholds: GateThresholds) -> bool:
+    """True when the person presses the object towards the robot (``-pull_n`` [N]) by
+    ``max_push_n`` or more, and by ``max_push_per_lift`` of the lift ``lift_n`` [N] or more:
+    then the lift does not count (a touch from below, not a take). A NaN pull is pushed."""
+    return not -pull_n < max(thresholds.max_push_n, thresholds.max_push_per_lift * lift_n)
 
 
 def gate_condition(

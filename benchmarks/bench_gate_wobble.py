@@ -5,11 +5,12 @@ never open (the tuner's reference episodes, :func:`handover.tune.shared.referenc
 and for every taker who holds a grab before taking (or never takes) reads what the gate
 read in that time: the highest lift held for the dwell time (the minimum over each
 ``dwell_s`` window, the maximum over the windows), among the cycles the push rule lets
-count (``-pull < max_push_n``) and, separately, the cycles it stops (a touch from below
-that the detector named a grab). The release gate opens an object nobody has taken when the
-first figure reaches ``min_lift_n`` (with the share) or a pull reaches ``min_pull_n``: the
-percentiles say how much margin the shipped thresholds keep over the grips' own wobble.
-The fast take (a lift of ``fast_lift_n`` that rose by ``fast_rise_n`` within
+count (:func:`behaviors.release_gate.pushed`: a push towards the robot of ``max_push_n`` and
+of ``max_push_per_lift`` of the lift stops it) and, separately, the cycles it stops (a touch
+from below that the detector named a grab). The release gate opens an object nobody has
+taken when the first figure reaches ``min_lift_n`` (with the share) or a pull reaches
+``min_pull_n``: the percentiles say how much margin the shipped thresholds keep over the
+grips' own wobble. The fast take (a lift of ``fast_lift_n`` that rose by ``fast_rise_n`` within
 ``fast_window_s``) gets two figures, each held for the dwell among the counted cycles: the
 highest rise while the lift is at least ``fast_lift_n`` (its margin under ``fast_rise_n``)
 and the highest lift while the rise is at least ``fast_rise_n`` (under ``fast_lift_n``).
@@ -25,6 +26,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from behaviors import release_gate
 from behaviors.controller import ControllerOutputs
 from handover.episode import EpisodeOptions, load_controller_config, run_episode
 from handover.record.cycle import CycleRecord
@@ -69,7 +71,7 @@ def one_taker(args: tuple[int, int]) -> tuple[float, float, float, float, float,
         pull = float(gate["pull_n"])
         pulls[-1].append(pull)
         lift, rise = float(gate["lift_n"]), float(gate["lift_rise_n"])
-        if -pull < base.gate.max_push_n:
+        if not release_gate.pushed(lift, pull, base.gate):
             lifts[-1].append(lift)
             cut(pushed)
             # NaN (no rise yet) and the masked cycles hold nothing: -inf breaks no window.

@@ -225,18 +225,24 @@ def test_pull_releases_after_the_dwell_time(make_rig: type[Rig]) -> None:
 def test_a_push_from_below_that_lifts_the_object_does_not_release(make_rig: type[Rig]) -> None:
     # A touch from below and towards the robot, named a grab by the detector: it lifts the
     # object by 3 N (share 0.6) while pressing it into the gripper with 3 N.
+    # The hand builds its push and its lift together (as a touch's force rises).
     rig = make_rig()
     rig.to_engaged()
     lifted_kg = PAYLOAD_KG - 3.0 / 9.81
-    rig.ramp_force([-3.0, 0.0, 3.0], held_mass_kg=lifted_kg)
-    outs = rig.run(1.0, held_mass_kg=lifted_kg)
+    outs = []
+    n = 25  # 50 ms
+    for k in range(1, n + 1):
+        rig.force_base_n = np.array([-3.0, 0.0, 3.0]) * (k / n)
+        outs.append(rig.step(held_mass_kg=PAYLOAD_KG - 3.0 / 9.81 * k / n))
+    outs += rig.run(1.0, held_mass_kg=lifted_kg)
     assert {o.state for o in outs} == {"engaged"}
     gate = outs[-1].gate
     assert gate is not None and gate.lift_n > 2.5 and not gate.load_share_reached
-    # The same lift without the push is a take.
-    rig.ramp_force([0.0, 0.0, 3.0], held_mass_kg=lifted_kg)
-    out = rig.run_until("releasing", max_s=0.5, held_mass_kg=lifted_kg)
-    assert out.gate is not None and out.gate.load_share_reached
+    # The same lift without the push is a take (as soon as the push falls under half of it).
+    outs = rig.ramp_force([0.0, 0.0, 3.0], held_mass_kg=lifted_kg)
+    outs += rig.run(0.5, held_mass_kg=lifted_kg)
+    released = next(o for o in outs if o.state == "releasing")
+    assert released.gate is not None and released.gate.load_share_reached
 
 
 def _lift_over(rig: Rig, lift_n: float, duration_s: float) -> list[ControllerOutputs]:

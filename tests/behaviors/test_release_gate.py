@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from behaviors.release_gate import (
     gate_condition,
     load_share,
     pull_force_n,
+    pushed,
     release_gate,
 )
 
@@ -32,8 +34,10 @@ T = GateThresholds(min_load_share=0.3, min_pull_n=3.0, dwell_s=0.06, min_lift_n=
         (False, 1.0, 9.0, 20.0, 5.0, False),  # no grab: never
         (True, 0.29, 2.0, 2.99, 1.0, False),  # neither reached
         (True, 0.8, 0.8, 0.0, 1.0, False),  # a light object's share: too few newtons
-        (True, 1.0, 5.0, -1.0, 1.0, False),  # lifted while pushed towards the robot: a touch
-        (True, 1.0, 5.0, -0.99, 1.0, True),  # ... a grip's wobble of less than max_push_n
+        (True, 1.0, 5.0, -2.5, 1.0, False),  # pushed towards the robot by half its lift: a touch
+        (True, 1.0, 5.0, -2.49, 1.0, True),  # ... a grip's wander towards it, under half the lift
+        (True, 1.0, 1.5, -1.0, 1.0, False),  # a small lift pushed by max_push_n: a touch
+        (True, 1.0, 1.5, -0.99, 1.0, True),  # ... a grip's wobble of less than max_push_n
         (True, math.nan, math.nan, math.nan, 1.0, False),  # unknown values never open
     ],
 )
@@ -43,6 +47,40 @@ def test_release_rule(
     verdict = release_gate(GateInputs(grab, share, lift, pull, held_s), T)
     assert verdict.release is release
     assert verdict.condition is gate_condition(grab, share, lift, pull, T)
+
+
+#: The push may also reach half the lift.
+RATIO = GateThresholds(
+    min_load_share=0.1, min_pull_n=3.0, dwell_s=0.02, min_lift_n=2.0, max_push_per_lift=0.5
+)
+
+
+@pytest.mark.parametrize(
+    ("lift", "push", "ok"),
+    [
+        (4.0, 1.9, True),  # a take straight up while the grip wanders 1.9 N towards the robot
+        (4.0, 2.0, False),  # ... half the lift: no more
+        (2.5, 1.2, True),  # under max_push_n: as without the ratio
+        (2.5, 2.5, False),  # a touch from below at 45 deg: pushes as much as it lifts
+        (2.5, 1.3, False),  # ... or at 62 deg: still more than half its lift
+        (1.9, 0.5, False),  # below the lift floor: no push rule opens it
+    ],
+)
+def test_push_may_be_a_share_of_the_lift(lift: float, push: float, ok: bool) -> None:
+    assert gate_condition(True, 1.0, lift, -push, RATIO) is ok
+    alone = replace(RATIO, max_push_per_lift=0.0)  # max_push_n alone, as before session 10
+    assert gate_condition(True, 1.0, lift, -push, alone) is (push < 1.0 and lift >= 2.0)
+
+
+def test_unknown_push_counts_as_pushed() -> None:
+    assert pushed(4.0, math.nan, RATIO) and pushed(math.nan, math.nan, T)
+    assert not pushed(math.nan, 0.0, RATIO)  # the lift floor rejects a NaN lift
+
+
+@pytest.mark.parametrize("ratio", [-0.1, 1.0, math.nan])
+def test_push_ratio_below_one(ratio: float) -> None:
+    with pytest.raises(ValueError, match="max_push_per_lift"):
+        GateThresholds(max_push_per_lift=ratio)
 
 
 def test_verdict_says_why() -> None:

@@ -121,7 +121,8 @@ def main() -> None:
     g = base.gate
     print(
         f"\n{args.takers} takers of seed {args.seed}; shipped gate: lift {g.min_lift_n} N, "
-        f"pull {g.min_pull_n} N, push < {g.max_push_n} N, dwell {g.dwell_s * 1000:.0f} ms, "
+        f"pull {g.min_pull_n} N, push < max({g.max_push_n} N, {g.max_push_per_lift} x lift), "
+        f"dwell {g.dwell_s * 1000:.0f} ms, "
         f"onset window {g.onset_window_s * 1000:.0f} ms; fast take: {g.fast_lift_n} N risen by "
         f"{g.fast_rise_n} N within {g.fast_window_s * 1000:.0f} ms"
     )

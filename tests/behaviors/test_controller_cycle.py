@@ -281,6 +281,29 @@ def test_a_lift_that_drifts_up_slowly_needs_the_full_floor(make_rig: type[Rig]) 
     assert {o.state for o in outs} == {"engaged"}
 
 
+def test_a_take_is_not_held_back_by_a_grip_wandering_towards_the_robot(
+    make_rig: type[Rig],
+) -> None:
+    # The grip's net force wanders 1.3 N towards the robot (over max_push_n) while the taker
+    # lifts 3.5 N straight up over 0.6 s (too slow for the fast take).
+    def take(rig: Rig) -> list[ControllerOutputs]:
+        rig.to_engaged()
+        outs = rig.ramp_force([-1.3, 0.0, 0.0])
+        outs += _lift_over(rig, 3.5, 0.6)
+        return outs + rig.run(1.0, held_mass_kg=PAYLOAD_KG - 3.5 / 9.81)
+
+    rig = make_rig()
+    released = next(o for o in take(rig) if o.state == "releasing")
+    gate = released.gate
+    assert gate is not None and gate.load_share_reached
+    assert gate.pull_n == pytest.approx(-1.3)
+    assert gate.lift_n >= 1.3 / rig.config.gate.max_push_per_lift  # the push under half the lift
+    # With max_push_n alone the wander holds the take back for as long as it lasts.
+    alone = replace(rig.config.gate, max_push_per_lift=0.0)
+    rig = make_rig(replace(rig.config, gate=alone))
+    assert {o.state for o in take(rig)} == {"engaged"}
+
+
 def test_pull_towards_the_robot_does_not_release(make_rig: type[Rig]) -> None:
     rig = make_rig()
     rig.to_engaged()

@@ -72,6 +72,11 @@ class GateThresholds:
     straight up); so the push may also reach this share of the lift. A touch from below
     within 45 deg of the horizontal pushes at least as much as it lifts: below 1 it still
     counts only while its push (and so its lift) stays under ``max_push_n``.
+    ``max_carry_per_weight``: a hand that takes the object carries at most its weight; what
+    the wrist reads above that pushes the object up into the fingers (a firm grip's wobble on
+    a light object, a touch from below), so the carried force counts up to this multiple of
+    the payload's weight and no more (``inf``: no limit). On an object lighter than
+    ``min_lift_n`` the lift alone then never opens the gate: the taker's pull does.
 
     ``onset_lift_cap_n``: the lift the controller already reads when it enters ``engaged`` is
     the grip's own doing (a firm squeeze's contact forces wander in direction, so the net force
@@ -95,6 +100,7 @@ class GateThresholds:
     min_lift_n: float = 2.0  # [N] lift gained since the grab's onset, at least this much
     max_push_n: float = 1.0  # [N] the lift counts only while pushed towards the robot by less
     max_push_per_lift: float = 0.5  # [1] ... or by less than this share of the lift
+    max_carry_per_weight: float = 1.2  # [1] the carried force counts up to this x the weight
     onset_lift_cap_n: float = 1.0  # [N] at most this much of the onset's lift is discounted
     onset_window_s: float = 0.2  # [s] the onset is the highest lift read within this
     fast_lift_n: float = 1.0  # [N] a lift this high counts if it rose fast:
@@ -112,6 +118,13 @@ class GateThresholds:
         if not self.max_push_per_lift < 1.0:  # at 1 a 45 deg touch from below counts
             raise ParameterError(
                 "max_push_per_lift", self.max_push_per_lift, "must be < 1 (a touch from below)"
+            )
+        carry = self.max_carry_per_weight
+        if not (isinstance(carry, int | float) and carry >= 1.0):  # NaN fails; inf: no limit
+            raise ParameterError(
+                "max_carry_per_weight",
+                self.max_carry_per_weight,
+                "must be >= 1 (a taker carries the whole weight)",
             )
         _non_negative(self, "dwell_s")
         _non_negative(self, "onset_lift_cap_n")

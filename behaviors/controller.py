@@ -32,6 +32,7 @@ from behaviors.release_gate import (
     StepGuard,
     away_direction_xy,
     carried_force_n,
+    carried_limit_n,
     gate_condition,
     load_share,
     pull_force_n,
@@ -386,6 +387,8 @@ class HandoverController:
         # What came in sensor steps (a bias jump, a spike) since the contact began is no take.
         steps = self._steps
         carried = carried_force_n(held, self._expected_mass_kg) - steps.lift_correction_n()
+        # A hand carries at most the object's weight: more pushes it up into the fingers.
+        carried = min(carried, carried_limit_n(self._expected_mass_kg, thresholds))
         lift = self._onset_lift.update(
             carried, thresholds.onset_lift_cap_n, t, thresholds.onset_window_s
         )

@@ -10,7 +10,9 @@ pulls horizontally away from the robot with at least ``min_pull_n``) and that ha
 ``dwell_s``. See docs/chart.md for the reasoning behind the defaults.
 
 :func:`load_share`, :func:`carried_force_n` and :func:`pull_force_n` turn the compensated force
-and the held-mass estimate into the gate's inputs; :class:`OnsetLift` discounts the lift that
+and the held-mass estimate into the gate's inputs; :func:`carried_limit_n` credits the carried
+force up to ``max_carry_per_weight`` times the payload's weight (a hand carries the weight, more
+pushes the object up into the fingers); :class:`OnsetLift` discounts the lift that
 the grip itself makes at the grab's onset (a take is a change after the grab; a firm grip's
 wobble is there from the start); :class:`LiftRise` measures how fast the lift rises;
 :class:`DwellTracker` measures how long the condition has
@@ -167,6 +169,18 @@ def carried_force_n(held_mass_kg: float, expected_mass_kg: float | None) -> floa
     if not math.isfinite(held_mass_kg):
         return 0.0
     return (expected_mass_kg - held_mass_kg) * GRAVITY_M_S2
+
+
+def carried_limit_n(expected_mass_kg: float | None, thresholds: GateThresholds) -> float:
+    """The most [N] of :func:`carried_force_n` the gate credits: ``max_carry_per_weight``
+    times the payload's weight. A hand that takes the object carries its weight; what the
+    wrist reads above that pushes the object up into the fingers (a firm grip's wobble on a
+    light object, a touch from below) and is no take. ``inf`` when the payload mass is
+    unknown (the share is 0 then, so the load path is shut anyway). Callers take
+    ``min(carried, limit)``, the reading first: a NaN reading stays NaN."""
+    if expected_mass_kg is None or not (math.isfinite(expected_mass_kg) and expected_mass_kg > 0):
+        return math.inf
+    return thresholds.max_carry_per_weight * expected_mass_kg * GRAVITY_M_S2
 
 
 class OnsetLift:

@@ -28,8 +28,14 @@ DT_S = 0.002
 class Rig:
     """The controller plus a scripted arm, gripper and sensor (deterministic noise)."""
 
-    def __init__(self, config: ControllerConfig | None = None, motion_cycles: int = 20) -> None:
+    def __init__(
+        self,
+        config: ControllerConfig | None = None,
+        motion_cycles: int = 20,
+        payload_kg: float = PAYLOAD_KG,
+    ) -> None:
         self.config = config or ControllerConfig()
+        self.payload_kg = payload_kg  # what the held-mass estimate shows while it is held
         self.ctl = HandoverController(self.config, HOME_M, HANDOVER_M)
         self.rng = np.random.default_rng(0)
         self.t_s = 0.0
@@ -56,7 +62,7 @@ class Rig:
         """Run one cycle; ``overrides`` replace ControllerInputs fields for this cycle only."""
         held = self.held_mass_kg
         if self.gripper_closed and self.object_in_gripper and "held_mass_kg" not in overrides:
-            held = PAYLOAD_KG
+            held = self.payload_kg
         fields: dict[str, Any] = dict(
             t_s=self.t_s,
             raw_wrench_sensor=self.rng.normal(0.0, 0.1, 6) + np.array([0, 0, -10.0, 0, 0, 0]),

@@ -304,6 +304,57 @@ def test_a_take_is_not_held_back_by_a_grip_wandering_towards_the_robot(
     assert {o.state for o in take(rig)} == {"engaged"}
 
 
+def _carry(rig: Rig, start_n: float, end_n: float, duration_s: float) -> list[ControllerOutputs]:
+    """Move the upward force the person applies (what the held-mass estimate loses) linearly
+    from ``start_n`` to ``end_n`` [N] over ``duration_s``."""
+    outs: list[ControllerOutputs] = []
+    n = round(duration_s / 0.002)
+    for k in range(1, n + 1):
+        up_n = start_n + (end_n - start_n) * k / n
+        outs.append(rig.step(held_mass_kg=rig.payload_kg - up_n / 9.81))
+    return outs
+
+
+def test_a_grip_pushing_a_light_object_up_beyond_its_weight_is_no_take(
+    make_rig: type[Rig],
+) -> None:
+    # Person 1835 of seed 7 and the tuner's recommended 1.5 N floor: a 14.6 N squeeze on a
+    # 0.145 kg object (1.42 N) wobbles 1.2 N upward within the onset window after the grab
+    # is named, then 2.7 N (1.9x the weight) within 0.3 s, before the person takes anything.
+    light_kg = 0.145
+    gate = replace(ControllerConfig().gate, min_lift_n=1.5)
+
+    def wobble(rig: Rig) -> list[ControllerOutputs]:
+        rig.to_engaged(settle=False)
+        outs = _carry(rig, 0.0, 1.2, 0.15)  # within the onset window: the squeeze builds
+        outs += _carry(rig, 1.2, 2.7, 0.3)
+        return outs + rig.run(1.0, held_mass_kg=light_kg - 2.7 / 9.81)
+
+    rig = make_rig(replace(ControllerConfig(), gate=gate), payload_kg=light_kg)
+    outs = wobble(rig)
+    assert {o.state for o in outs} == {"engaged"}
+    verdict = outs[-1].gate
+    assert verdict is not None and not verdict.load_share_reached
+    limit_n = gate.max_carry_per_weight * light_kg * 9.81
+    assert verdict.lift_n == pytest.approx(limit_n - 1.0)  # 1.2 x the weight, less the onset
+    # Credited whole, the same reading lifts 1.7 N since the onset: the gate opened on it.
+    unlimited = replace(gate, max_carry_per_weight=float("inf"))
+    rig = make_rig(replace(ControllerConfig(), gate=unlimited), payload_kg=light_kg)
+    released = next(o for o in wobble(rig) if o.state == "releasing")
+    assert released.gate is not None and released.gate.lift_n >= gate.min_lift_n
+
+
+def test_a_take_of_the_whole_weight_of_a_light_object_still_releases(
+    make_rig: type[Rig],
+) -> None:
+    # 0.3 kg (2.94 N) carried whole over 0.6 s: within the limit, over the 2 N floor.
+    rig = make_rig(payload_kg=0.3)
+    rig.to_engaged()
+    outs = _carry(rig, 0.0, 0.3 * 9.81, 0.6) + rig.run(0.5, held_mass_kg=0.0)
+    released = next(o for o in outs if o.state == "releasing")
+    assert released.gate is not None and released.gate.load_share_reached
+
+
 def test_pull_towards_the_robot_does_not_release(make_rig: type[Rig]) -> None:
     rig = make_rig()
     rig.to_engaged()

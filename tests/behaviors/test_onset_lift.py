@@ -23,9 +23,16 @@ CAP_N = GateThresholds().onset_lift_cap_n
 #: The gate of the dropped episode (the shipped one then): a share of 0.25 and a lift of 1 N
 #: open it, so the light object's onset reading alone would have. Today's shipped gate needs
 #: 2 N of lift, more than this object weighs: these tests are about the onset's discount,
-#: from the first reading (the window's tests give their own).
+#: from the first reading (the window's tests give their own). The carry limit
+#: (``max_carry_per_weight``, which credits at most 1.2 x this object's 1.04 N) is off: the
+#: readings here lift it by up to 1.8 N, and the discount is what they test.
 LIGHT_GATE = replace(
-    GateThresholds(), min_load_share=0.25, min_pull_n=3.0, min_lift_n=1.0, onset_window_s=0.0
+    GateThresholds(),
+    min_load_share=0.25,
+    min_pull_n=3.0,
+    min_lift_n=1.0,
+    onset_window_s=0.0,
+    max_carry_per_weight=math.inf,
 )
 
 
@@ -98,9 +105,11 @@ def test_within_the_window_the_highest_reading_is_the_onset() -> None:
 def test_a_firm_grip_that_wobbles_up_as_it_builds_does_not_release(make_rig) -> None:
     # Person 1835 of the tuner's seed 7: 0.145 kg, 14.6 N per side; the grab is named while
     # the squeeze builds and its wobble lifts the object by 2.4 N within 0.2 s, no take yet.
-    # The shipped gate (2 N of lift) released it from the first reading's onset.
-    gate = GateThresholds()
-    rig = make_rig(ControllerConfig())
+    # The shipped gate (2 N of lift) released it from the first reading's onset. (The carry
+    # limit stops this grip too, test_controller_cycle.py; off here: this is the onset's.)
+    gate = GateThresholds(max_carry_per_weight=math.inf)
+    config = replace(ControllerConfig(), gate=gate)
+    rig = make_rig(config)
     rig.to_present()
     grab_with(rig, 0.0)
     for k in range(100):  # 0.2 s: the wobble rises to 2.4 N with the squeeze
@@ -111,7 +120,7 @@ def test_a_firm_grip_that_wobbles_up_as_it_builds_does_not_release(make_rig) -> 
     assert outs[-1].gate is not None
     assert outs[-1].gate.lift_n == pytest.approx(2.4 - gate.onset_lift_cap_n)
     # The same grip with the first reading as the onset opens the gripper.
-    rig = make_rig(replace(ControllerConfig(), gate=replace(gate, onset_window_s=0.0)))
+    rig = make_rig(replace(config, gate=replace(gate, onset_window_s=0.0)))
     rig.to_present()
     grab_with(rig, 0.0)
     outs = [rig.step(**light(min(2.4, 2.4 * k / 75))) for k in range(100)]

@@ -15,6 +15,7 @@ from behaviors.release_gate import (
     LiftRise,
     StepGuard,
     away_direction_xy,
+    carried_limit_n,
     gate_condition,
     load_share,
     pull_force_n,
@@ -81,6 +82,16 @@ def test_unknown_push_counts_as_pushed() -> None:
 def test_push_ratio_below_one(ratio: float) -> None:
     with pytest.raises(ValueError, match="max_push_per_lift"):
         GateThresholds(max_push_per_lift=ratio)
+
+
+def test_the_carried_force_is_credited_up_to_a_multiple_of_the_weight() -> None:
+    limit = GateThresholds(max_carry_per_weight=1.2)
+    assert carried_limit_n(0.145, limit) == pytest.approx(1.2 * 0.145 * 9.81)
+    assert carried_limit_n(2.0, replace(limit, max_carry_per_weight=math.inf)) == math.inf
+    for unknown in (None, 0.0, math.nan):  # no payload mass: the share shuts the load path
+        assert carried_limit_n(unknown, limit) == math.inf
+    # A NaN reading stays NaN through the limit (the order the controller uses).
+    assert math.isnan(min(math.nan, carried_limit_n(0.5, limit)))
 
 
 def test_verdict_says_why() -> None:

@@ -75,8 +75,9 @@ class GateThresholds:
     ``max_carry_per_weight``: a hand that takes the object carries at most its weight; what
     the wrist reads above that pushes the object up into the fingers (a firm grip's wobble on
     a light object, a touch from below), so the carried force counts up to this multiple of
-    the payload's weight and no more (``inf``: no limit). On an object lighter than
-    ``min_lift_n`` the lift alone then never opens the gate: the taker's pull does.
+    the payload's weight and no more (``inf``: no limit). On an object whose weight times
+    the limit is under ``min_lift_n`` the lift never reaches it: only the fast take or the
+    taker's pull opens the gate.
 
     ``onset_lift_cap_n``: the lift the controller already reads when it enters ``engaged`` is
     the grip's own doing (a firm squeeze's contact forces wander in direction, so the net force
@@ -120,7 +121,8 @@ class GateThresholds:
                 "max_push_per_lift", self.max_push_per_lift, "must be < 1 (a touch from below)"
             )
         carry = self.max_carry_per_weight
-        if not (isinstance(carry, int | float) and carry >= 1.0):  # NaN fails; inf: no limit
+        ok = isinstance(carry, int | float) and not isinstance(carry, bool) and carry >= 1.0
+        if not ok:  # NaN fails; inf: no limit
             raise ParameterError(
                 "max_carry_per_weight",
                 self.max_carry_per_weight,

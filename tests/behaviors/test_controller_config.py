@@ -56,6 +56,7 @@ def test_the_issue_defaults() -> None:
         (lambda: GateThresholds(onset_lift_cap_n=float("inf")), "onset_lift_cap_n"),
         (lambda: GateThresholds(max_carry_per_weight=0.9), "max_carry_per_weight"),
         (lambda: GateThresholds(max_carry_per_weight=float("nan")), "max_carry_per_weight"),
+        (lambda: GateThresholds(max_carry_per_weight=True), "max_carry_per_weight"),
         (lambda: GestureTiming(grace_s=0.0), "grace_s"),
         (lambda: Timeouts(present_s=float("inf")), "present_s"),
         (lambda: AcquireCheck(min_mass_kg=0.0), "min_mass_kg"),

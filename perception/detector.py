@@ -93,6 +93,7 @@ class DetectorConfig:
     max_gate_off_s: float = 1.0  # ... or, for a gate-opened contact, when off this long anyway
     stale_p: float = 0.8  # gate on, but p(no_contact) >= this ...
     stale_s: float = 0.2  # ... for this long: the baseline moved; end the contact, re-zero
+    rezero_s: float = 0.1  # a re-zero's new baseline: the mean of this much of the last samples
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -142,6 +143,7 @@ class GestureDetector:
         self._a_base = 1.0 - math.exp(-self._dt_s / base.baseline_tau_s)
         self._a_noise = 1.0 - math.exp(-self._dt_s / base.noise_tau_s)
         self._off_hold = max(1, round(base.gate_off_hold_s / self._dt_s))
+        self._rezero_samples = max(1, round(base.rezero_s / self._dt_s))
         self._a_ev = 1.0 - math.exp(-self._hop_samples * self._dt_s / base.evidence_tau_s)
         self._c = int(getattr(model, "input_channels", 3))  # 3: force; 6: force and torque
         self._buf = np.zeros((self._w, self._c), dtype=np.float32)  # ring buffer, as pushed
@@ -310,8 +312,24 @@ class GestureDetector:
         return False
 
     def _rezero(self, t_s: float) -> None:
-        self._base = list(self._lp)
-        self._base_torque = list(self._torque)
+        """Take the mean of the last ``rezero_s`` of samples as the no-contact baseline.
+
+        Not the gate's low-passed force (4 ms): a tap's ringing swings it by newtons from one
+        sample to the next, and a baseline taken from one instant of it is that far off the
+        force at rest. The gate then never closed and the network, reading the offset as a
+        steady touch, never said no contact: one subject's recording went deaf for its last
+        36 s (every later tap, grab and slip missed). The network has seen no contact for
+        ``stale_s`` (or vetoed a contact for ``pending_max_s``) before a re-zero, so these
+        samples are at rest; noise and ringing average out.
+        """
+        n = min(self._n, self._w, self._rezero_samples)
+        i = self._idx
+        recent = (
+            self._buf[i - n : i] if n <= i else np.concatenate((self._buf[i - n :], self._buf[:i]))
+        )
+        mean = recent.astype(np.float64).mean(axis=0).tolist()
+        self._base = mean[:3]
+        self._base_torque = mean[3:6] if self._c == 6 else list(self._torque)
         self._gate, self._above, self._gate_off_since = False, 0, t_s
 
     def _classify(self, t_s: float, scheduled: bool = True) -> None:

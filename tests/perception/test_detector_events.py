@@ -120,6 +120,26 @@ def test_noise_and_drift_alone_give_no_event() -> None:
     assert detector.current is Gesture.NO_CONTACT
 
 
+def test_a_re_zero_during_a_taps_ringing_does_not_leave_the_detector_deaf() -> None:
+    # A tap rings the tool at 100 Hz (3 N) for 0.8 s. The classifier's 10 ms mean sees no
+    # contact in it while the gate's 4 ms low-pass swings by about a newton, holding the gate
+    # on: the detector re-zeroes. A baseline taken from one instant of the ringing is up to a
+    # newton off the force at rest, so the rest after it reads as a steady touch for good,
+    # and a real touch two seconds later gets no onset.
+    f = signal(4.5, np.random.default_rng(11))
+    add_contact(f, 1.0, rise_s=0.01, hold_s=0.0, force_n=5.0)
+    t = np.arange(f.shape[0]) / FS_HZ
+    ringing = (t >= 1.03) & (t < 1.83)
+    f[ringing, 1] += 3.0 * np.sin(2 * np.pi * 100.0 * t[ringing])
+    add_contact(f, 3.0, rise_s=0.15, hold_s=0.5, force_n=5.0)
+    detector = GestureDetector(RuleClassifier())
+    events = run(detector, f)
+    late = [(e.kind, e.gesture) for e in events if e.t_s >= 1.9]
+    assert late == [("onset", Gesture.TOUCH), ("offset", Gesture.TOUCH)]
+    assert 3.0 <= events[-2].t_s < 3.1
+    assert detector.current is Gesture.NO_CONTACT
+
+
 def test_current_and_reset() -> None:
     f = signal(2.0, np.random.default_rng(5))
     add_contact(f, 1.0, rise_s=0.15, hold_s=2.0, force_n=5.0)

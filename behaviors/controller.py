@@ -448,9 +448,12 @@ class HandoverController:
             if new_state == "engaged":
                 self._dwell.reset()
                 self._lift_rise.reset()
-                if self._contact_lapsed:  # a new contact (a revised guess of one keeps its onset)
+                # A new contact takes a new onset; a revised guess of one keeps its onset, and
+                # so does a grab the detector lost for less than the grace time (the chart
+                # kept it in grab_lapsed): the same hands, and by then maybe a take under way.
+                if self._contact_lapsed and state != "grab_lapsed":
                     self._onset_lift.reset()
-                    self._contact_lapsed = False
+                self._contact_lapsed = False
             if new_state == "acquire":
                 self._acquire_since_s = None
             if new_state == "verify":

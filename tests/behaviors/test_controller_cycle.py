@@ -355,6 +355,36 @@ def test_a_take_of_the_whole_weight_of_a_light_object_still_releases(
     assert released.gate is not None and released.gate.load_share_reached
 
 
+def test_a_grab_lost_for_less_than_the_grace_time_keeps_its_onset(make_rig: type[Rig]) -> None:
+    # Person 1910 of seed 7: a gentle grip the detector lost for 86 ms just as the take began.
+    # Back in engaged, a fresh onset would have discounted the take's own first newton.
+    rig = make_rig()
+    rig.to_engaged()  # the grip settled: no lift at the onset
+    outs = _carry(rig, 0.0, 0.4, 0.1)  # the take begins
+    rig.offset(Gesture.GRAB)
+    outs += _carry(rig, 0.4, 0.8, 0.05)
+    assert rig.state == "grab_lapsed"
+    rig.onset(Gesture.GRAB)
+    assert rig.state == "engaged"
+    outs += _carry(rig, 0.8, 2.3, 0.7)  # under the fast take's pace
+    outs += rig.run(0.2, held_mass_kg=PAYLOAD_KG - 2.3 / 9.81)
+    released = next(o for o in outs if o.state == "releasing")
+    assert released.gate is not None and released.gate.lift_n >= rig.config.gate.min_lift_n
+    # A grab that lapsed for good (the grace elapsed) is a new contact with a new onset.
+    rig = make_rig()
+    rig.to_engaged()
+    rig.offset(Gesture.GRAB)
+    rig.run_until("present", max_s=0.5)
+    rig.onset(Gesture.GRAB)
+    outs = _carry(rig, 0.0, 0.8, 0.15)  # within the new onset window
+    outs += _carry(rig, 0.8, 2.3, 0.7) + rig.run(0.5, held_mass_kg=PAYLOAD_KG - 2.3 / 9.81)
+    assert {o.state for o in outs} == {"engaged"}
+    gate = outs[-1].gate
+    assert gate is not None and gate.lift_n < rig.config.gate.min_lift_n
+    # the onset: the highest reading of its 0.2 s window, 50 ms into the take's rise
+    assert gate.lift_n == pytest.approx(2.3 - (0.8 + 1.5 * 0.05 / 0.7), abs=0.01)
+
+
 def test_pull_towards_the_robot_does_not_release(make_rig: type[Rig]) -> None:
     rig = make_rig()
     rig.to_engaged()

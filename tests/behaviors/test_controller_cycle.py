@@ -245,12 +245,14 @@ def test_a_push_from_below_that_lifts_the_object_does_not_release(make_rig: type
     assert released.gate is not None and released.gate.load_share_reached
 
 
-def _lift_over(rig: Rig, lift_n: float, duration_s: float) -> list[ControllerOutputs]:
-    """Raise the lift from 0 to ``lift_n`` [N] linearly over ``duration_s``, then hold it."""
+def _carry(rig: Rig, start_n: float, end_n: float, duration_s: float) -> list[ControllerOutputs]:
+    """Move the upward force the person applies (what the held-mass estimate loses) linearly
+    from ``start_n`` to ``end_n`` [N] over ``duration_s``."""
     outs: list[ControllerOutputs] = []
     n = round(duration_s / 0.002)
     for k in range(1, n + 1):
-        outs.append(rig.step(held_mass_kg=PAYLOAD_KG - lift_n * k / n / 9.81))
+        up_n = start_n + (end_n - start_n) * k / n
+        outs.append(rig.step(held_mass_kg=rig.payload_kg - up_n / 9.81))
     return outs
 
 
@@ -258,7 +260,7 @@ def test_a_lift_under_the_floor_that_rises_at_a_takes_pace_releases(make_rig: ty
     # 1.3 N in 0.1 s (13 N/s): under the 2 N floor, but a take's pace.
     rig = make_rig()
     rig.to_engaged()
-    outs = _lift_over(rig, 1.3, 0.1)
+    outs = _carry(rig, 0.0, 1.3, 0.1)
     outs += rig.run(0.2, held_mass_kg=PAYLOAD_KG - 1.3 / 9.81)
     released = next(o for o in outs if o.state == "releasing")
     gate = released.gate
@@ -270,14 +272,14 @@ def test_a_lift_that_drifts_up_slowly_needs_the_full_floor(make_rig: type[Rig]) 
     # A grip's wobble: 1.8 N over 0.6 s (3 N/s), then held: never 0.6 N in 0.1 s.
     rig = make_rig()
     rig.to_engaged()
-    outs = _lift_over(rig, 1.8, 0.6)
+    outs = _carry(rig, 0.0, 1.8, 0.6)
     outs += rig.run(1.0, held_mass_kg=PAYLOAD_KG - 1.8 / 9.81)
     assert {o.state for o in outs} == {"engaged"}
     # With the fast take switched off, the same quick 1.3 N does not release either.
     off = replace(rig.config.gate, fast_window_s=0.0)
     rig = make_rig(replace(rig.config, gate=off))
     rig.to_engaged()
-    outs = _lift_over(rig, 1.3, 0.1) + rig.run(0.5, held_mass_kg=PAYLOAD_KG - 1.3 / 9.81)
+    outs = _carry(rig, 0.0, 1.3, 0.1) + rig.run(0.5, held_mass_kg=PAYLOAD_KG - 1.3 / 9.81)
     assert {o.state for o in outs} == {"engaged"}
 
 
@@ -289,7 +291,7 @@ def test_a_take_is_not_held_back_by_a_grip_wandering_towards_the_robot(
     def take(rig: Rig) -> list[ControllerOutputs]:
         rig.to_engaged()
         outs = rig.ramp_force([-1.3, 0.0, 0.0])
-        outs += _lift_over(rig, 3.5, 0.6)
+        outs += _carry(rig, 0.0, 3.5, 0.6)
         return outs + rig.run(1.0, held_mass_kg=PAYLOAD_KG - 3.5 / 9.81)
 
     rig = make_rig()
@@ -302,17 +304,6 @@ def test_a_take_is_not_held_back_by_a_grip_wandering_towards_the_robot(
     alone = replace(rig.config.gate, max_push_per_lift=0.0)
     rig = make_rig(replace(rig.config, gate=alone))
     assert {o.state for o in take(rig)} == {"engaged"}
-
-
-def _carry(rig: Rig, start_n: float, end_n: float, duration_s: float) -> list[ControllerOutputs]:
-    """Move the upward force the person applies (what the held-mass estimate loses) linearly
-    from ``start_n`` to ``end_n`` [N] over ``duration_s``."""
-    outs: list[ControllerOutputs] = []
-    n = round(duration_s / 0.002)
-    for k in range(1, n + 1):
-        up_n = start_n + (end_n - start_n) * k / n
-        outs.append(rig.step(held_mass_kg=rig.payload_kg - up_n / 9.81))
-    return outs
 
 
 def test_a_grip_pushing_a_light_object_up_beyond_its_weight_is_no_take(

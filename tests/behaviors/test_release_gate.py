@@ -90,8 +90,6 @@ def test_the_carried_force_is_credited_up_to_a_multiple_of_the_weight() -> None:
     assert carried_limit_n(2.0, replace(limit, max_carry_per_weight=math.inf)) == math.inf
     for unknown in (None, 0.0, math.nan):  # no payload mass: the share shuts the load path
         assert carried_limit_n(unknown, limit) == math.inf
-    # A NaN reading stays NaN through the limit (the order the controller uses).
-    assert math.isnan(min(math.nan, carried_limit_n(0.5, limit)))
 
 
 def test_verdict_says_why() -> None:

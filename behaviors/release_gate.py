@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import NamedTuple
+from typing import NamedTuple, TypeGuard
 
 import numpy as np
 
@@ -143,13 +143,18 @@ def release_gate(state: GateInputs, thresholds: GateThresholds) -> GateVerdict:
     )
 
 
+def _known_mass(expected_mass_kg: float | None) -> TypeGuard[float]:
+    """True for a payload mass [kg] the gate can weigh against: finite and positive."""
+    return expected_mass_kg is not None and math.isfinite(expected_mass_kg) and expected_mass_kg > 0
+
+
 def load_share(held_mass_kg: float, expected_mass_kg: float | None) -> float:
     """Return the share [0, 1] of the payload's weight the person carries.
 
     ``1 - held_mass / expected_mass``, clipped to [0, 1]; 0 when the payload mass is unknown,
     not positive or either value is not finite (an unknown share never opens the gate).
     """
-    if expected_mass_kg is None or not (math.isfinite(expected_mass_kg) and expected_mass_kg > 0):
+    if not _known_mass(expected_mass_kg):
         return 0.0
     if not math.isfinite(held_mass_kg):
         return 0.0
@@ -164,7 +169,7 @@ def carried_force_n(held_mass_kg: float, expected_mass_kg: float | None) -> floa
     less than 0); 0 when the payload mass is unknown, not positive or either value is not
     finite, like :func:`load_share`.
     """
-    if expected_mass_kg is None or not (math.isfinite(expected_mass_kg) and expected_mass_kg > 0):
+    if not _known_mass(expected_mass_kg):
         return 0.0
     if not math.isfinite(held_mass_kg):
         return 0.0
@@ -178,7 +183,7 @@ def carried_limit_n(expected_mass_kg: float | None, thresholds: GateThresholds) 
     light object, a touch from below) and is no take. ``inf`` when the payload mass is
     unknown (the share is 0 then, so the load path is shut anyway). Callers take
     ``min(carried, limit)``, the reading first: a NaN reading stays NaN."""
-    if expected_mass_kg is None or not (math.isfinite(expected_mass_kg) and expected_mass_kg > 0):
+    if not _known_mass(expected_mass_kg):
         return math.inf
     return thresholds.max_carry_per_weight * expected_mass_kg * GRAVITY_M_S2
 

@@ -25,7 +25,6 @@ from behaviors.commands import LoadChange, MotionCommand, Outcome, Stop
 from behaviors.config import ControllerConfig
 from behaviors.release_gate import (
     DwellTracker,
-    GateInputs,
     GateVerdict,
     LiftRise,
     OnsetLift,
@@ -33,10 +32,9 @@ from behaviors.release_gate import (
     away_direction_xy,
     carried_force_n,
     carried_limit_n,
-    gate_condition,
+    gate_step,
     load_share,
     pull_force_n,
-    release_gate,
 )
 from behaviors.safety import SafetyMonitor
 from perception.gestures import Gesture, GestureEvent
@@ -401,10 +399,7 @@ class HandoverController:
             rise = math.nan
         direction = away_direction_xy(inp.flange_position_base_m, self.config.person_direction_xy)
         pull = pull_force_n(steps.pull_force(force) if steps.steps else force, direction)
-        held_s = self._dwell.update(
-            t, gate_condition(grab_held, share, lift, pull, thresholds, rise)
-        )
-        verdict = release_gate(GateInputs(grab_held, share, lift, pull, held_s, rise), thresholds)
+        verdict = gate_step(self._dwell, t, grab_held, share, lift, pull, rise, thresholds)
         if verdict.release:
             self._send("release", t, verdict=verdict)
         return verdict

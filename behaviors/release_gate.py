@@ -128,6 +128,12 @@ def release_gate(state: GateInputs, thresholds: GateThresholds) -> GateVerdict:
     """Return the verdict: release when the condition holds and has held for ``dwell_s``."""
     share_ok = _load_ok(state.load_share, state.lift_n, state.pull_n, state.lift_rise_n, thresholds)
     pull_ok = state.pull_n >= thresholds.min_pull_n
+    return _verdict(state, share_ok, pull_ok, thresholds)
+
+
+def _verdict(
+    state: GateInputs, share_ok: bool, pull_ok: bool, thresholds: GateThresholds
+) -> GateVerdict:
     condition = state.grab_held and (share_ok or pull_ok)
     return GateVerdict(
         release=condition and state.held_s >= thresholds.dwell_s - DWELL_SLACK_S,
@@ -141,6 +147,26 @@ def release_gate(state: GateInputs, thresholds: GateThresholds) -> GateVerdict:
         held_s=state.held_s,
         lift_rise_n=state.lift_rise_n,
     )
+
+
+def gate_step(
+    dwell: DwellTracker,
+    t_s: float,
+    grab_held: bool,
+    load_share: float,
+    lift_n: float,
+    pull_n: float,
+    lift_rise_n: float,
+    thresholds: GateThresholds,
+) -> GateVerdict:
+    """One cycle of the gate at ``t_s`` [s]: the condition (evaluated once), ``dwell``
+    advanced on it, and the verdict, the same as :func:`release_gate` of these inputs with
+    the dwell's ``held_s``. The controller and the tuner's replay both step the gate so."""
+    share_ok = _load_ok(load_share, lift_n, pull_n, lift_rise_n, thresholds)
+    pull_ok = pull_n >= thresholds.min_pull_n
+    held_s = dwell.update(t_s, grab_held and (share_ok or pull_ok))
+    state = GateInputs(grab_held, load_share, lift_n, pull_n, held_s, lift_rise_n)
+    return _verdict(state, share_ok, pull_ok, thresholds)
 
 
 def _known_mass(expected_mass_kg: float | None) -> TypeGuard[float]:

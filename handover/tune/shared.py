@@ -9,7 +9,7 @@ value the tuner runs ONE reference episode whose gate can never release
 inputs (grab held, load share, lift, pull, the lift's rise) and the person's ground truth,
 and replays every candidate's gate over those cycles exactly as the controller evaluates it
 (:class:`GateReplay`: the condition for its thresholds, the dwell with its resets on
-entering ``engaged``, :func:`behaviors.release_gate.release_gate` for the verdict).
+entering ``engaged``: :func:`behaviors.release_gate.gate_step`, as the controller steps it).
 
 A candidate's first release cycle ``r`` decides the rest:
 
@@ -41,7 +41,7 @@ from dataclasses import asdict, dataclass, replace
 
 from behaviors.config import ControllerConfig, GateThresholds
 from behaviors.controller import ControllerOutputs
-from behaviors.release_gate import DwellTracker, GateInputs, gate_condition, release_gate
+from behaviors.release_gate import DwellTracker, gate_step
 from handover.record.cycle import CycleRecord
 from handover.tune.population import sample_scenario
 from handover.tune.sweep import EpisodeResult, SweepJob, run_task
@@ -126,9 +126,7 @@ class GateReplay:
         if gate is None:
             return False
         grab, share, lift, pull, rise = gate
-        condition = gate_condition(grab, share, lift, pull, self.thresholds, rise)
-        held_s = self._dwell.update(t_s, condition)
-        verdict = release_gate(GateInputs(grab, share, lift, pull, held_s, rise), self.thresholds)
+        verdict = gate_step(self._dwell, t_s, grab, share, lift, pull, rise, self.thresholds)
         if verdict.release:
             self.release_k = k
             return True

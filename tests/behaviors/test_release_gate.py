@@ -17,6 +17,7 @@ from behaviors.release_gate import (
     away_direction_xy,
     carried_limit_n,
     gate_condition,
+    gate_step,
     load_share,
     pull_force_n,
     pushed,
@@ -48,6 +49,26 @@ def test_release_rule(
     verdict = release_gate(GateInputs(grab, share, lift, pull, held_s), T)
     assert verdict.release is release
     assert verdict.condition is gate_condition(grab, share, lift, pull, T)
+
+
+def test_gate_step_is_the_dwell_and_the_verdict_in_one() -> None:
+    """What the controller and the tuner's replay run every cycle: the same verdict as the
+    pure gate given the dwell the condition built, and the dwell restarts when it fails."""
+    rng = np.random.default_rng(4)
+    fast = replace(T, fast_lift_n=0.5, fast_rise_n=0.3, fast_window_s=0.05)
+    stepped, reference = DwellTracker(), DwellTracker()
+    releases = 0
+    for k in range(4000):
+        t = k * 0.002
+        if k % 50 == 0:  # inputs that hold for 100 ms, so that some outlast the dwell
+            grab = bool(rng.random() < 0.9)
+            share, lift = float(rng.uniform(0.0, 0.6)), float(rng.uniform(0.0, 2.0))
+            pull, rise = float(rng.uniform(-1.5, 4.0)), float(rng.choice([math.nan, 0.1, 0.6]))
+        verdict = gate_step(stepped, t, grab, share, lift, pull, rise, fast)
+        held_s = reference.update(t, gate_condition(grab, share, lift, pull, fast, rise))
+        assert verdict == release_gate(GateInputs(grab, share, lift, pull, held_s, rise), fast)
+        releases += verdict.release
+    assert 0 < releases < 4000  # both verdicts were exercised
 
 
 #: The push may also reach half the lift.

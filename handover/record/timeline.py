@@ -2,7 +2,8 @@
 
 Four rows on one time axis (episode seconds): the chart's states as coloured spans; the raw
 and compensated (contact) force magnitudes [N]; the detector's gesture probabilities as
-stacked bands with the detected onsets (▲) and offsets (▽); the gripper's opening and
+stacked bands with the detected onsets (▲) and offsets (▽), faded where the detector
+reports no gesture (nothing acts on the network's output there); the gripper's opening and
 command. Every row carries the release command and the ground-truth take start (from the
 ``summary`` metadata, or the gripper command when there is no summary), so the release
 latency can be read off the figure.
@@ -25,7 +26,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from handover.record.mcap_log import EpisodeLog  # noqa: E402
-from perception.gestures import LABELS  # noqa: E402
+from perception.gestures import LABELS, GestureEvent  # noqa: E402
 
 _GESTURE_COLOURS = {
     "no_contact": "#d9d9d9",
@@ -56,6 +57,10 @@ _STATE_COLOURS = {
     "fault": "#cb181d",
 }
 _STATE_CMAP = plt.get_cmap("tab20")
+#: How much the probability bands fade where the detector reports no gesture.
+_IDLE_ALPHA = 0.6
+#: Width of one fontsize-9 character as a share of the time axis (15 in figure, ~12 in axes).
+_CHAR_WIDTH = 0.0065
 _OUTSIDE: dict[str, Any] = {"loc": "upper left", "bbox_to_anchor": (1.005, 1.0), "frameon": False}
 
 
@@ -81,6 +86,46 @@ def _state_spans(log: EpisodeLog, t_end: float) -> list[tuple[float, float, str]
         t1 = log.states[i + 1][0] if i + 1 < len(log.states) else t_end
         spans.append((t0, t1, state))
     return spans
+
+
+def idle_spans(events: list[GestureEvent], t_end: float) -> list[tuple[float, float]]:
+    """The spans [s] in which the detector reported no gesture: before the first onset and
+    from each offset to the next onset (a revision's offset and onset at one instant leave no
+    gap). The network's probabilities run there too, but nothing acts on them: the contact
+    gate is closed or the network has not yet named the contact."""
+    spans: list[tuple[float, float]] = []
+    active = 0
+    since: float | None = 0.0
+    for event in sorted(events, key=lambda e: (e.t_s, e.kind != "offset")):
+        if event.kind == "onset":
+            if active == 0 and since is not None and event.t_s > since:
+                spans.append((since, event.t_s))
+            active += 1
+            since = None
+        elif active > 0:
+            active -= 1
+            if active == 0:
+                since = event.t_s
+    if active == 0 and since is not None and t_end > since:
+        spans.append((since, t_end))
+    return spans
+
+
+def _label_states(ax: Axes, spans: list[tuple[float, float, str]], t_end: float) -> None:
+    """Each state's name on its span: centred where it fits, otherwise smaller and on
+    alternate rows, so that the short states of a handover (engaged, releasing, verify) stay
+    readable side by side."""
+    char_s = _CHAR_WIDTH * t_end  # one character at fontsize 9 in time units
+    row = 0
+    for t0, t1, state in spans:
+        width = t1 - t0
+        if width >= (len(state) + 1) * char_s:
+            ax.text((t0 + t1) / 2, 0.5, state, ha="center", va="center", fontsize=9)
+            row = 0
+        elif width >= 0.004 * t_end:
+            y = (0.75, 0.25)[row % 2]
+            ax.text(t0 + width / 2, y, state, ha="center", va="center", fontsize=7)
+            row += 1
 
 
 def _mark_instants(ax: Axes, instants: dict[str, float], label: bool) -> None:
@@ -133,9 +178,8 @@ def plot_timeline(log: EpisodeLog, path: str | Path, title: str | None = None) -
     }
     for t0, t1, state in spans:
         ax_states.axvspan(t0, t1, color=colour_of[state], alpha=0.9)
-        if t1 - t0 > 0.03 * t_end:
-            ax_states.text((t0 + t1) / 2, 0.5, state, ha="center", va="center", fontsize=9)
         ax_force.axvspan(t0, t1, color=colour_of[state], alpha=0.08)
+    _label_states(ax_states, spans, t_end)
     ax_states.set_yticks([])
     ax_states.set_ylabel("chart\nstate", rotation=0, ha="right", va="center")
     _mark_instants(ax_states, instants, label=False)
@@ -161,6 +205,8 @@ def plot_timeline(log: EpisodeLog, path: str | Path, title: str | None = None) -
             step="post",
             labels=list(LABELS),
         )
+        for t0, t1 in idle_spans(log.events, t_end):
+            ax_probs.axvspan(t0, t1, color="white", alpha=_IDLE_ALPHA, lw=0)
     for event in log.events:
         colour = _GESTURE_COLOURS[event.gesture.value]
         marker = "^" if event.kind == "onset" else "v"
@@ -182,6 +228,7 @@ def plot_timeline(log: EpisodeLog, path: str | Path, title: str | None = None) -
     handles += [
         Line2D([], [], marker="^", ls="", color="k", label="onset"),
         Line2D([], [], marker="v", ls="", color="k", markerfacecolor="white", label="offset"),
+        Patch(color="#999999", alpha=1.0 - _IDLE_ALPHA, label="faded: no gesture\nreported"),
     ]
     ax_probs.legend(handles=handles, **_OUTSIDE, fontsize=9)
 

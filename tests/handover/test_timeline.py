@@ -136,3 +136,20 @@ def _close_figures() -> None:
 
     yield  # type: ignore[misc]
     plt.close("all")
+
+
+def test_the_probabilities_fade_only_where_no_gesture_is_reported() -> None:
+    """Faded: before the first onset and between an offset and the next onset. A revision
+    (offset of the guess and onset of the revision at one instant) leaves no gap."""
+    from handover.record.timeline import idle_spans
+
+    events = [
+        GestureEvent(1.0, "onset", Gesture.TAP),
+        GestureEvent(1.2, "offset", Gesture.TAP, revision=True),
+        GestureEvent(1.2, "onset", Gesture.TOUCH, revision=True),
+        GestureEvent(2.0, "offset", Gesture.TOUCH),
+        GestureEvent(3.0, "onset", Gesture.GRAB),
+    ]
+    assert idle_spans(events, 5.0) == [(0.0, 1.0), (2.0, 3.0)]
+    assert idle_spans(events[:4], 5.0) == [(0.0, 1.0), (2.0, 5.0)]
+    assert idle_spans([], 5.0) == [(0.0, 5.0)]

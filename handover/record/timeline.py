@@ -6,7 +6,9 @@ stacked bands with the detected onsets (▲) and offsets (▽), faded where the 
 reports no gesture (nothing acts on the network's output there); the gripper's opening and
 command. Every row carries the release command and the ground-truth take start (from the
 ``summary`` metadata, or the gripper command when there is no summary), so the release
-latency can be read off the figure.
+latency can be read off the figure. When the release gate ran, a fifth row zooms on its
+evaluations: the lift and the pull it read against ``min_lift_n`` and ``min_pull_n`` (from
+the episode's ``setup`` metadata), shaded where its condition held.
 """
 
 from __future__ import annotations
@@ -61,6 +63,12 @@ _STATE_CMAP = plt.get_cmap("tab20")
 _IDLE_ALPHA = 0.6
 #: Width of one fontsize-9 character as a share of the time axis (15 in figure, ~12 in axes).
 _CHAR_WIDTH = 0.0065
+_LIFT_COLOUR = "#1a9641"
+_PULL_COLOUR = "#d6604d"
+#: Gate evaluations further apart than this [s] are separate stays in ``engaged``.
+_GATE_GAP_S = 0.005
+#: Time shown either side of the gate's evaluations in its zoomed row [s].
+_GATE_MARGIN_S = 0.25
 _OUTSIDE: dict[str, Any] = {"loc": "upper left", "bbox_to_anchor": (1.005, 1.0), "frameon": False}
 
 
@@ -128,6 +136,85 @@ def _label_states(ax: Axes, spans: list[tuple[float, float, str]], t_end: float)
             row += 1
 
 
+def gate_series(log: EpisodeLog) -> dict[str, np.ndarray]:
+    """The release gate's evaluations as arrays: ``t_s`` [s], ``lift_n`` and ``pull_n`` [N]
+    and ``condition`` (float 0/1), with a NaN row between evaluations more than two cycles
+    apart (separate stays in ``engaged`` draw as separate lines)."""
+    rows = [(t, m) for t, m in log.gate if isinstance(m, dict)]
+    t = np.array([r[0] for r in rows], dtype=float)
+
+    def column(key: str) -> np.ndarray:
+        values = [r[1].get(key) for r in rows]
+        return np.array([np.nan if v is None else float(v) for v in values], dtype=float)
+
+    series = {
+        "t_s": t,
+        "lift_n": column("lift_n"),
+        "pull_n": column("pull_n"),
+        "condition": column("condition"),
+    }
+    if len(t) > 1:
+        gaps = np.flatnonzero(np.diff(t) > _GATE_GAP_S) + 1
+        series = {k: np.insert(v, gaps, np.nan) for k, v in series.items()}
+    return series
+
+
+def _gate_thresholds(log: EpisodeLog) -> dict[str, float]:
+    """``min_lift_n``, ``fast_lift_n`` and ``min_pull_n`` of the episode's controller (its
+    ``setup`` metadata); those it does not hold are left out."""
+    setup = log.metadata.get("setup")
+    controller = setup.get("controller") if isinstance(setup, dict) else None
+    gate = controller.get("gate") if isinstance(controller, dict) else None
+    if not isinstance(gate, dict):
+        return {}
+    return {
+        k: float(gate[k])
+        for k in ("min_lift_n", "fast_lift_n", "min_pull_n")
+        if isinstance(gate.get(k), int | float)
+    }
+
+
+def _plot_gate(ax: Axes, log: EpisodeLog, instants: dict[str, float]) -> None:
+    """The gate's lift and pull against their thresholds, zoomed on its evaluations."""
+    g = gate_series(log)
+    t = g["t_s"]
+    ax.plot(t, g["lift_n"], color=_LIFT_COLOUR, lw=1.4, label="lift since the\ngrab's onset")
+    ax.plot(t, g["pull_n"], color=_PULL_COLOUR, lw=1.4, label="pull away from\nthe robot")
+    thresholds = _gate_thresholds(log)
+    if "min_lift_n" in thresholds:
+        ax.axhline(
+            thresholds["min_lift_n"], color=_LIFT_COLOUR, ls="--", lw=1.0, label="min_lift_n"
+        )
+    fast = thresholds.get("fast_lift_n")
+    if fast is not None and fast < thresholds.get("min_lift_n", 0.0):
+        ax.axhline(fast, color=_LIFT_COLOUR, ls=":", lw=1.0, label="fast_lift_n\n(if rising fast)")
+    if "min_pull_n" in thresholds:
+        ax.axhline(
+            thresholds["min_pull_n"], color=_PULL_COLOUR, ls="--", lw=1.0, label="min_pull_n"
+        )
+    met = np.nan_to_num(g["condition"]) > 0.5
+    if met.any():
+        ax.fill_between(
+            t,
+            0,
+            1,
+            where=met,
+            step="post",
+            color="#fee08b",
+            alpha=0.7,
+            transform=ax.get_xaxis_transform(),
+            label="condition held",
+            lw=0,
+        )
+    _mark_instants(ax, instants, label=False)
+    finite = t[np.isfinite(t)]
+    ax.set_xlim(float(finite[0]) - _GATE_MARGIN_S, float(finite[-1]) + _GATE_MARGIN_S)
+    ax.set_ylabel("release gate\n[N]")
+    ax.set_xlabel("episode time [s] (zoomed on the gate's evaluations: grab held, engaged)")
+    ax.grid(alpha=0.3)
+    ax.legend(**_OUTSIDE, fontsize=9)
+
+
 def _mark_instants(ax: Axes, instants: dict[str, float], label: bool) -> None:
     release = "release command"
     if "t_take_start" in instants and "t_release_cmd" in instants:
@@ -158,15 +245,19 @@ def plot_timeline(log: EpisodeLog, path: str | Path, title: str | None = None) -
         title = f"Handover episode '{name}'"
         if outcome:
             title += f": {outcome}" + (f" (expected {expected})" if expected else "")
+    with_gate = len(log.gate) > 0
+    ratios = [0.55, 2.2, 1.6, 1.1] + ([1.5] if with_gate else [])
     fig, axes = plt.subplots(
-        4,
+        len(ratios),
         1,
-        sharex=True,
-        figsize=(15, 9),
-        gridspec_kw={"height_ratios": [0.55, 2.2, 1.6, 1.1]},
+        figsize=(15, 9 + (2.6 if with_gate else 0.0)),
+        gridspec_kw={"height_ratios": ratios},
         constrained_layout=True,
     )
-    ax_states, ax_force, ax_probs, ax_grip = axes
+    ax_states, ax_force, ax_probs, ax_grip = axes[:4]
+    for ax in (ax_states, ax_force, ax_probs):
+        ax.sharex(ax_grip)
+        ax.tick_params(labelbottom=False)
     fig.suptitle(title, fontsize=14, fontweight="bold")
 
     # chart states: one coloured span per state, also shaded faintly behind the force plot
@@ -255,6 +346,8 @@ def plot_timeline(log: EpisodeLog, path: str | Path, title: str | None = None) -
         ax_grip.legend(**_OUTSIDE, fontsize=9)
     ax_grip.set_xlabel("episode time [s]")
     ax_grip.set_xlim(0.0, t_end)
+    if with_gate:
+        _plot_gate(axes[4], log, instants)
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import matplotlib.image as mpimg
@@ -153,3 +154,56 @@ def test_the_probabilities_fade_only_where_no_gesture_is_reported() -> None:
     assert idle_spans(events, 5.0) == [(0.0, 1.0), (2.0, 3.0)]
     assert idle_spans(events[:4], 5.0) == [(0.0, 1.0), (2.0, 5.0)]
     assert idle_spans([], 5.0) == [(0.0, 5.0)]
+
+
+def _gate_episode(path: Path) -> Path:
+    """Two stays in engaged (0.1 s each, 0.3 s apart) with the gate's verdicts, and the
+    controller's thresholds in the setup metadata, as run_episode writes them."""
+    from behaviors.config import ControllerConfig
+    from behaviors.release_gate import GateInputs, release_gate
+
+    config = ControllerConfig()
+    with EpisodeRecorder(path) as rec:
+        rec.write_metadata({"setup": {"controller": dataclasses.asdict(config)}})
+        for k in range(400):
+            t = k * PERIOD_S
+            engaged = 100 <= k < 150 or 300 <= k < 350
+            gate = None
+            if engaged:
+                lift = 0.05 * (k % 100)  # 0 -> 2.45 N over each stay
+                inputs = GateInputs(True, 0.5, lift, 0.2, 0.0)
+                gate = release_gate(inputs, config.gate).as_dict()
+            rec.write(
+                CycleRecord(
+                    t_s=t,
+                    q_rad=np.zeros(6),
+                    dq_rad_s=np.zeros(6),
+                    q_cmd_rad=np.zeros(6),
+                    wrench_raw_sensor=np.zeros(6),
+                    wrench_contact_sensor=np.zeros(6),
+                    force_contact_base_n=np.zeros(3),
+                    held_mass_kg=0.5,
+                    gripper="closed",
+                    gripper_opening=0.0,
+                    gripper_cmd_closed=True,
+                    compute_us=100.0,
+                    chart_state="engaged" if k in (100, 300) else None,
+                    gate=gate,
+                )
+            )
+    return path
+
+
+def test_the_gate_row_shows_each_stay_in_engaged_against_the_thresholds(tmp_path: Path) -> None:
+    from handover.record.timeline import gate_series
+
+    log = read_episode(_gate_episode(tmp_path / "gate.mcap"))
+    series = gate_series(log)
+    t, lift = series["t_s"], series["lift_n"]
+    assert len(t) == 101 and np.isnan(t[50]) and np.isnan(lift[50])  # one break between stays
+    assert lift[49] == pytest.approx(2.45) and lift[51] == pytest.approx(0.0)
+    assert np.nanmax(series["condition"]) == 1.0  # the lift passed min_lift_n (2 N) in each
+    with_gate = _pixels(plot_timeline(log, tmp_path / "with.png"))
+    plain = read_episode(_handover_episode(tmp_path / "plain.mcap", duration_s=1.0))
+    without = _pixels(plot_timeline(plain, tmp_path / "without.png"))
+    assert with_gate.shape[0] > without.shape[0] + 200  # the zoomed fifth row

@@ -73,13 +73,19 @@ _OUTSIDE: dict[str, Any] = {"loc": "upper left", "bbox_to_anchor": (1.005, 1.0),
 
 
 def _release_instants(log: EpisodeLog) -> dict[str, float]:
-    """Release command, released and take start [s] from the summary, else from the log."""
+    """Release command, released and take start [s] from the summary, else from the log
+    (the take from the simulator's ``/truth``: a kept episode's summary has none)."""
     summary = log.summary
     out: dict[str, float] = {}
     for key in ("t_release_cmd", "t_released", "t_take_start", "t_presented"):
         value = summary.get(key)
         if isinstance(value, int | float) and np.isfinite(value):
             out[key] = float(value)
+    if "t_take_start" not in out:  # kept: no release to measure from, but a take (truth)
+        takes = [m.get("take_start_s") for _, m in log.truth if isinstance(m, dict)]
+        first = next((v for v in takes if isinstance(v, int | float) and np.isfinite(v)), None)
+        if first is not None:
+            out["t_take_start"] = float(first)
     if "t_release_cmd" not in out and len(log.gripper_cmd_closed) > 1:
         cmd = log.gripper_cmd_closed.astype(int)
         opened = np.flatnonzero(np.diff(cmd) < 0)

@@ -207,3 +207,33 @@ def test_the_gate_row_shows_each_stay_in_engaged_against_the_thresholds(tmp_path
     plain = read_episode(_handover_episode(tmp_path / "plain.mcap", duration_s=1.0))
     without = _pixels(plot_timeline(plain, tmp_path / "without.png"))
     assert with_gate.shape[0] > without.shape[0] + 200  # the zoomed fifth row
+
+
+def test_a_kept_episode_still_marks_the_take_start_from_the_truth(tmp_path: Path) -> None:
+    """A kept episode's summary has no take start (no release to measure it against); the
+    simulator's truth in the log still has it, and the person's take is what to look at."""
+    from handover.record.timeline import _release_instants
+
+    with EpisodeRecorder(tmp_path / "kept.mcap") as rec:
+        for k in range(20):
+            take = 0.02 if k >= 10 else None
+            rec.write(
+                CycleRecord(
+                    t_s=k * PERIOD_S,
+                    q_rad=np.zeros(6),
+                    dq_rad_s=np.zeros(6),
+                    q_cmd_rad=np.zeros(6),
+                    wrench_raw_sensor=np.zeros(6),
+                    wrench_contact_sensor=np.zeros(6),
+                    force_contact_base_n=np.zeros(3),
+                    held_mass_kg=0.5,
+                    gripper="closed",
+                    gripper_opening=0.0,
+                    gripper_cmd_closed=True,
+                    compute_us=100.0,
+                    truth={"holding": take is not None, "take_start_s": take},
+                )
+            )
+        rec.write_metadata({"summary": {"outcome": "kept", "t_take_start": None}})
+    instants = _release_instants(read_episode(tmp_path / "kept.mcap"))
+    assert instants == {"t_take_start": pytest.approx(0.02)}

@@ -257,15 +257,31 @@ def _carry(rig: Rig, start_n: float, end_n: float, duration_s: float) -> list[Co
 
 
 def test_a_lift_under_the_floor_that_rises_at_a_takes_pace_releases(make_rig: type[Rig]) -> None:
-    # 1.3 N in 0.1 s (13 N/s): under the 2 N floor, but a take's pace.
+    # 1.5 N in 0.075 s (20 N/s): under the 2 N floor, but a take's pace.
     rig = make_rig()
     rig.to_engaged()
-    outs = _carry(rig, 0.0, 1.3, 0.1)
-    outs += rig.run(0.2, held_mass_kg=PAYLOAD_KG - 1.3 / 9.81)
+    outs = _carry(rig, 0.0, 1.5, 0.075)
+    outs += rig.run(0.2, held_mass_kg=PAYLOAD_KG - 1.5 / 9.81)
     released = next(o for o in outs if o.state == "releasing")
     gate = released.gate
     assert gate is not None and gate.load_share_reached and gate.lift_n < 2.0
     assert gate.lift_rise_n >= rig.config.gate.fast_rise_n
+
+
+def test_a_grip_swinging_up_at_13_n_per_s_is_no_fast_take(make_rig: type[Rig]) -> None:
+    # Seed 8's three unsafe takers (sessions 8-11): a 13-15 N grip's wobble swung the lift
+    # from -0.5 N to 1.1-1.6 N at 12-13 N/s before any take, and the 10 N/s fast take opened
+    # the gripper on it. The shipped 15 N/s does not; the old rate still would.
+    def swing(rig: Rig) -> list[ControllerOutputs]:
+        rig.to_engaged()
+        outs = rig.run(0.3, held_mass_kg=PAYLOAD_KG + 0.5 / 9.81)  # pressed down 0.5 N
+        outs += _carry(rig, -0.5, 1.3, 0.14)  # 1.8 N in 0.14 s: 12.9 N/s
+        return outs + rig.run(0.3, held_mass_kg=PAYLOAD_KG - 1.3 / 9.81)
+
+    assert {o.state for o in swing(make_rig())} == {"engaged"}
+    rig = make_rig()
+    old = replace(rig.config.gate, fast_rise_n=0.5)
+    assert "releasing" in {o.state for o in swing(make_rig(replace(rig.config, gate=old)))}
 
 
 def test_a_lift_that_drifts_up_slowly_needs_the_full_floor(make_rig: type[Rig]) -> None:

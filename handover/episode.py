@@ -30,7 +30,13 @@ from behaviors.config import ControllerConfig
 from behaviors.controller import ControllerOutputs, HandoverController
 from handover.clock import LoopClock, SimClock
 from handover.config import SIM_CONFIGS, load_dataclass
-from handover.loop import NO_CONTACT_N, HandoverLoop, gesture_event_dict, rotation_from_rpy
+from handover.loop import (
+    NO_CONTACT_N,
+    HandoverLoop,
+    frozen_heap,
+    gesture_event_dict,
+    rotation_from_rpy,
+)
 from handover.record.cycle import CycleRecord
 from handover.world.outcome import judge_outcome
 from handover.world.person import SimulatedPerson
@@ -199,7 +205,21 @@ def drive(
 ) -> None:
     """Zero the sensor at rest, then run the loop until the controller is done (plus a short
     tail for the log) or ``time_limit_s``, or until ``observer`` asks to stop. The same for
-    the simulated and the real arm."""
+    the simulated and the real arm. The loop runs in :func:`handover.loop.frozen_heap`."""
+    with frozen_heap():
+        _drive(loop, clock, time_limit_s, tracker, world, recorder, progress, observer)
+
+
+def _drive(
+    loop: HandoverLoop,
+    clock: LoopClock,
+    time_limit_s: float,
+    tracker: EpisodeTracker,
+    world: CycleHook | None,
+    recorder: Any,
+    progress: Progress | None,
+    observer: CycleObserver | None,
+) -> None:
     backend = loop.backend
     for _ in range(ZERO_CYCLES):
         record = loop.observe()

@@ -13,8 +13,11 @@ gripper command stays closed and the arm brakes to a stop.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -48,6 +51,28 @@ _IDENTITY3.setflags(write=False)
 _NO_DRIFT_STATES = frozenset(
     {"acquire", "engaged", "grab_lapsed", "slipping", "releasing", "verify", "regrasp"}
 )
+
+
+@contextmanager
+def frozen_heap() -> Iterator[None]:
+    """Run the loop without full garbage collections of what existed before it.
+
+    Python's cyclic collector runs its oldest generation over every tracked object: the set-up's
+    modules, models and arrays, tens of milliseconds on this machine, and more just after the
+    episode log's writer process was forked (each page the collector touches is copied). Such
+    a pass lands in whichever control cycle allocates at that moment: cycles of 47-94 ms were
+    measured with the log written (3 ms without), a stall that on the real arm misses the
+    servo deadline and faults the controller. So a full collection runs once here, before the
+    loop, and what survives it is frozen (``gc.freeze``: left out of every later collection);
+    the objects the loop creates are still collected as usual. On exit they are unfrozen, so a
+    process that runs many episodes (the tuner) frees each episode's garbage afterwards.
+    """
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 @dataclass(frozen=True, slots=True)

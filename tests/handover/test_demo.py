@@ -164,3 +164,22 @@ def test_the_step_guard_copies_the_loops_held_mass_filter() -> None:
     from robot.identification import HeldMassEstimator
 
     assert HeldMassEstimator(1.0, time_constant_s=HELD_MASS_TAU_S).gain == HELD_MASS_GAIN
+
+
+def test_the_loop_runs_with_the_set_up_frozen_out_of_the_collector() -> None:
+    """A full garbage collection over the set-up's objects costs tens of milliseconds: the
+    loop must not carry one (on the real arm it misses the servo deadline). While the cycles
+    run the set-up is frozen; afterwards it is not (many episodes in one process free their
+    garbage), also when the episode stops early."""
+    import gc
+
+    frozen: list[int] = []
+
+    def observer(record: object, outputs: object) -> bool:
+        frozen.append(gc.get_freeze_count())
+        return len(frozen) >= 50  # stop early
+
+    options = EpisodeOptions(write=False, progress=False, observer=observer)
+    run_episode(load_scenario("cooperative"), options)
+    assert len(frozen) == 50 and min(frozen) > 10_000  # the models, modules, arrays
+    assert gc.get_freeze_count() == 0

@@ -62,12 +62,12 @@ def frozen_heap() -> Iterator[None]:
     episode log's writer process was forked (each page the collector touches is copied). Such
     a pass lands in whichever control cycle allocates at that moment: cycles of 47-94 ms were
     measured with the log written (3 ms without), a stall that on the real arm misses the
-    servo deadline and faults the controller. So a full collection runs once here, before the
-    loop, and what survives it is frozen (``gc.freeze``: left out of every later collection);
-    the objects the loop creates are still collected as usual. On exit they are unfrozen, so a
-    process that runs many episodes (the tuner) frees each episode's garbage afterwards.
+    servo deadline and faults the controller. So everything that exists when the loop starts
+    is frozen (``gc.freeze``, which only moves the collector's lists: no pass over the heap)
+    and left out of every later collection; the objects the loop creates are still collected
+    as usual. On exit they are unfrozen, so a process that runs many episodes (the tuner)
+    frees each episode's garbage afterwards.
     """
-    gc.collect()
     gc.freeze()
     try:
         yield

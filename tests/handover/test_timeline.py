@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any
 
 import matplotlib.image as mpimg
 import numpy as np
@@ -156,6 +157,26 @@ def test_the_probabilities_fade_only_where_no_gesture_is_reported() -> None:
     assert idle_spans([], 5.0) == [(0.0, 5.0)]
 
 
+def _quiet_cycle(t_s: float, **fields: Any) -> CycleRecord:
+    """A cycle of an arm at rest holding a 0.5 kg object, nothing touching; ``fields`` add
+    the chart state, the gate's verdict or the simulator's truth."""
+    return CycleRecord(
+        t_s=t_s,
+        q_rad=np.zeros(6),
+        dq_rad_s=np.zeros(6),
+        q_cmd_rad=np.zeros(6),
+        wrench_raw_sensor=np.zeros(6),
+        wrench_contact_sensor=np.zeros(6),
+        force_contact_base_n=np.zeros(3),
+        held_mass_kg=0.5,
+        gripper="closed",
+        gripper_opening=0.0,
+        gripper_cmd_closed=True,
+        compute_us=100.0,
+        **fields,
+    )
+
+
 def _gate_episode(path: Path) -> Path:
     """Two stays in engaged (0.1 s each, 0.3 s apart) with the gate's verdicts, and the
     controller's thresholds in the setup metadata, as run_episode writes them."""
@@ -174,22 +195,7 @@ def _gate_episode(path: Path) -> Path:
                 inputs = GateInputs(True, 0.5, lift, 0.2, 0.0)
                 gate = release_gate(inputs, config.gate).as_dict()
             rec.write(
-                CycleRecord(
-                    t_s=t,
-                    q_rad=np.zeros(6),
-                    dq_rad_s=np.zeros(6),
-                    q_cmd_rad=np.zeros(6),
-                    wrench_raw_sensor=np.zeros(6),
-                    wrench_contact_sensor=np.zeros(6),
-                    force_contact_base_n=np.zeros(3),
-                    held_mass_kg=0.5,
-                    gripper="closed",
-                    gripper_opening=0.0,
-                    gripper_cmd_closed=True,
-                    compute_us=100.0,
-                    chart_state="engaged" if k in (100, 300) else None,
-                    gate=gate,
-                )
+                _quiet_cycle(t, chart_state="engaged" if k in (100, 300) else None, gate=gate)
             )
     return path
 
@@ -218,20 +224,8 @@ def test_a_kept_episode_still_marks_the_take_start_from_the_truth(tmp_path: Path
         for k in range(20):
             take = 0.02 if k >= 10 else None
             rec.write(
-                CycleRecord(
-                    t_s=k * PERIOD_S,
-                    q_rad=np.zeros(6),
-                    dq_rad_s=np.zeros(6),
-                    q_cmd_rad=np.zeros(6),
-                    wrench_raw_sensor=np.zeros(6),
-                    wrench_contact_sensor=np.zeros(6),
-                    force_contact_base_n=np.zeros(3),
-                    held_mass_kg=0.5,
-                    gripper="closed",
-                    gripper_opening=0.0,
-                    gripper_cmd_closed=True,
-                    compute_us=100.0,
-                    truth={"holding": take is not None, "take_start_s": take},
+                _quiet_cycle(
+                    k * PERIOD_S, truth={"holding": take is not None, "take_start_s": take}
                 )
             )
         rec.write_metadata({"summary": {"outcome": "kept", "t_take_start": None}})

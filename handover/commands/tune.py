@@ -58,6 +58,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "thresholds join as one more candidate when not in the grid",
     )
     parser.add_argument(
+        "--holdout-seed",
+        type=int,
+        default=None,
+        metavar="S",
+        help="after the sweep, run the recommendation (and the configuration run now) over "
+        "as many takers of this other seed, people it was not chosen on, and report "
+        "how it does there (twice the takers' time)",
+    )
+    parser.add_argument(
         "--json", action="store_true", help="print the results as one JSON object on stdout"
     )
     parser.add_argument(
@@ -90,17 +99,28 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--seed must be >= 0 (got {args.seed})")
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers must be >= 1 (got {args.workers})")
+    if args.holdout_seed is not None and args.holdout_seed < 0:
+        raise UserError(f"--holdout-seed must be >= 0 (got {args.holdout_seed})")
+    if args.holdout_seed == args.seed:
+        raise UserError(
+            f"--holdout-seed must differ from --seed (both {args.seed}): the same people "
+            "would only repeat the sweep"
+        )
 
     from handover.episode import load_controller_config
     from handover.tune.artifacts import config_toml, plot_pareto, write_failures
     from handover.tune.population import load_population
     from handover.tune.report import (
+        CandidateMetrics,
+        Holdout,
         candidate_metrics,
+        holdout_summary,
         pareto_front,
         recommend,
         report_markdown,
     )
     from handover.tune.sweep import (
+        EpisodeResult,
         ProgressBar,
         SearchGrid,
         SweepJob,
@@ -128,40 +148,72 @@ def run(args: argparse.Namespace) -> int:
         f"tune: {len(candidates)} candidates x {args.episodes} takers = {total} episodes "
         f"({how}) on {where}\n"
     )
-    progress = ProgressBar(total)
-    if args.ray is not None:
-        from handover.tune.ray_backend import run_ray
 
-        results = run_ray(args.ray, job, progress)
-    else:
-        results = run_local(job, workers, progress)
+    def sweep(sweep_job: SweepJob) -> tuple[list[CandidateMetrics], list[EpisodeResult]]:
+        progress = ProgressBar(len(sweep_job.tasks()))
+        if args.ray is not None:
+            from handover.tune.ray_backend import run_ray
 
-    metrics = [
-        candidate_metrics(candidates[c], rs)
-        for c, rs in enumerate(by_candidate(results, len(candidates)))
-    ]
+            results = run_ray(args.ray, sweep_job, progress)
+        else:
+            results = run_local(sweep_job, workers, progress)
+        n = len(sweep_job.candidates)
+        metrics = [
+            candidate_metrics(sweep_job.candidates[c], rs)
+            for c, rs in enumerate(by_candidate(results, n))
+        ]
+        return metrics, results
+
+    metrics, results = sweep(job)
     chosen = recommend(metrics)
     front = pareto_front(metrics)
     recommended = metrics[chosen]
+    holdout: Holdout | None = None
+    if args.holdout_seed is not None:
+        # The recommendation, and the configuration run now, on people they were not
+        # chosen on: a threshold picked among many on one sample is fitted to its rarest
+        # grips (docs/tuning.md, "Session 12": seed 7's pick dropped 0.1 % of seed 9's).
+        picks = [chosen] if current == chosen else [chosen, current]
+        hold_job = SweepJob(
+            population,
+            base,
+            tuple(candidates[i] for i in picks),
+            args.episodes,
+            args.holdout_seed,
+            exact=args.exact,
+        )
+        sys.stderr.write(
+            f"tune: holdout, {len(picks)} candidates x {args.episodes} takers of seed "
+            f"{args.holdout_seed}\n"
+        )
+        hold_metrics, hold_results = sweep(hold_job)
+        hold_failures = write_failures(
+            out_dir / "holdout", population, args.holdout_seed, hold_metrics, base, hold_results
+        )
+        holdout = Holdout(args.holdout_seed, hold_metrics, picks, hold_failures)
     header = (
         f"Recommended by handover tune: {recommended.thresholds.label()}\n"
         f"({args.episodes} takers of population {population.name!r}, seed {args.seed}; "
         "see report.md). Load with: handover demo --config THIS_FILE"
     )
+    if holdout is not None:
+        header += "\n" + holdout_summary(holdout)
     (out_dir / "controller.toml").write_text(
         config_toml(recommended.thresholds.apply(base), header)
     )
     failures = write_failures(out_dir, population, args.seed, metrics, base, results)
     plot_pareto(metrics, front, chosen, out_dir / "pareto.png", current)
     (out_dir / "report.md").write_text(
-        report_markdown(metrics, chosen, front, population, args.seed, failures, current)
+        report_markdown(metrics, chosen, front, population, args.seed, failures, current, holdout)
     )
-    payload = {
+    payload: dict[str, object] = {
         "candidates": [m.as_json() for m in metrics],
         "recommended": recommended.as_json(),
         "current": metrics[current].as_json(),
         "episodes": args.episodes,
     }
+    if holdout is not None:
+        payload["holdout"] = holdout.as_json()
     if args.json:
         sys.stdout.write(json.dumps(payload) + "\n")
     else:
@@ -173,6 +225,8 @@ def run(args: argparse.Namespace) -> int:
                 f"kept {r.kept_rate:.2%}  latency p50 {_ms(r.latency_p50_s)} "
                 f"p95 {_ms(r.latency_p95_s)}  tug p50 {_ms(r.tug_p50_s)}\n"
             )
+        if holdout is not None:
+            sys.stderr.write(holdout_summary(holdout) + "\n")
         sys.stderr.write(
             f"  {out_dir}/controller.toml, report.md, pareto.png, "
             f"{sum(failures.values())} failing episodes in failures/\n"

@@ -69,6 +69,53 @@ class CandidateMetrics:
         return (self.unsafe, self.kept, p95, p50)
 
 
+@dataclass(frozen=True)
+class Holdout:
+    """The recommendation (and the configuration run now) over takers of another seed.
+
+    ``metrics[k]`` is candidate ``picks[k]`` of the sweep (the recommendation first);
+    ``failures``: failing episode files per entry of ``metrics`` (``holdout/failures/cNN``
+    with ``NN`` = ``k``)."""
+
+    seed: int
+    metrics: list[CandidateMetrics]
+    picks: list[int]
+    failures: dict[int, int]
+
+    @property
+    def safe(self) -> bool:
+        """The recommendation dropped nothing and released for nobody before the take."""
+        return self.metrics[0].unsafe == 0
+
+    def as_json(self) -> dict[str, Any]:
+        """The ``holdout`` object of ``--json``: the seed, whether the recommendation stayed
+        safe, and the recommendation's and the current configuration's figures there."""
+        current = self.metrics[1] if len(self.metrics) > 1 else self.metrics[0]
+        return {
+            "seed": self.seed,
+            "safe": self.safe,
+            "recommended": self.metrics[0].as_json(),
+            "current": current.as_json(),
+        }
+
+
+def holdout_summary(holdout: Holdout) -> str:
+    """One paragraph on the recommendation out of sample (stderr, ``controller.toml``)."""
+    rec = holdout.metrics[0]
+    text = (
+        f"Out of sample ({rec.episodes} takers of seed {holdout.seed}): drop "
+        f"{_pct(rec.drop_rate)}, false release {_pct(rec.false_release_rate)}, kept "
+        f"{_pct(rec.kept_rate)}, latency median {_ms(rec.latency_p50_s)} / p95 "
+        f"{_ms(rec.latency_p95_s)}."
+    )
+    if not holdout.safe:
+        text += (
+            f" NOT SAFE out of sample: {rec.unsafe} unsafe episodes (holdout/failures/c00/);"
+            " do not load it before reading them."
+        )
+    return text
+
+
 def candidate_metrics(thresholds: Thresholds, results: list[EpisodeResult]) -> CandidateMetrics:
     """The figures of one candidate from its episodes' results."""
     n = len(results)
@@ -144,9 +191,11 @@ def report_markdown(
     seed: int,
     failure_counts: dict[int, int],
     current: int | None = None,
+    holdout: Holdout | None = None,
 ) -> str:
     """``report.md``: what was swept, the table, the choice and why, where the failures are;
-    ``current``: the candidate that is the configuration run now (its own section)."""
+    ``current``: the candidate that is the configuration run now (its own section);
+    ``holdout``: how the recommendation did on takers of another seed (its own section)."""
     rec = metrics[chosen]
     n = rec.episodes
     lines = [
@@ -167,6 +216,7 @@ def report_markdown(
         f"{_ms(rec.tug_p50_s)}; {rec.failures} failing episodes ({rec.faults} faults).",
         "",
         *_current_section(metrics, chosen, current),
+        *_holdout_section(holdout),
         "## Candidates",
         "",
         "Rates are shares of all episodes. Pareto: no other candidate is at least as good on "
@@ -229,6 +279,38 @@ def _current_section(
             f"{rec.kept}."
         )
     return [*lines, ""]
+
+
+def _holdout_section(holdout: Holdout | None) -> list[str]:
+    """The recommendation and the configuration run now on people of another seed."""
+    if holdout is None:
+        return []
+    n = holdout.metrics[0].episodes
+    lines = [
+        f"## Out of sample: {n} takers of seed {holdout.seed}",
+        "",
+        "The recommendation was chosen among the candidates on the sweep's takers; on "
+        "people it was not chosen on it may do worse (`--holdout-seed`).",
+        "",
+        "| # | | drop | false release | kept | latency p50 / p95 [ms] | failures |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    names = ["recommended", "current"]
+    for k, (i, m) in enumerate(zip(holdout.picks, holdout.metrics, strict=True)):
+        name = names[k] if len(holdout.picks) > 1 else "recommended, current"
+        lines.append(
+            f"| c{i:02d} | {name} | {_pct(m.drop_rate)} | {_pct(m.false_release_rate)} "
+            f"| {_pct(m.kept_rate)} | {_ms(m.latency_p50_s, unit=False)} / "
+            f"{_ms(m.latency_p95_s, unit=False)} | {m.failures} |"
+        )
+    lines += ["", holdout_summary(holdout), ""]
+    if holdout.failures:
+        lines += [
+            "Its failing episodes are under `holdout/failures/c00/` (the recommendation) and "
+            "`holdout/failures/c01/` (the configuration run now), replayed like the others.",
+            "",
+        ]
+    return lines
 
 
 def _why(metrics: list[CandidateMetrics], chosen: int) -> str:

@@ -251,3 +251,78 @@ def test_a_given_configuration_is_what_the_candidates_change_and_is_measured_as_
     assert payload["current"]["thresholds"]["dwell_s"] == 0.1
     written = load_dataclass(ControllerConfig, tmp_path / "out" / "controller.toml")
     assert written.gate.min_lift_n == 1.5  # the recommendation applied to the given file
+
+
+def test_the_holdout_runs_the_recommendation_on_people_of_another_seed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from handover.tune.report import candidate_metrics
+
+    (tmp_path / "tiny.toml").write_text(TINY_POPULATION)
+    (tmp_path / "grid.toml").write_text(GRID)
+    argv = ["tune", "--population", str(tmp_path / "tiny.toml"), "--grid"]
+    argv += [str(tmp_path / "grid.toml"), "--episodes", "2", "--seed", str(SEED)]
+    argv += ["--holdout-seed", str(SEED + 1), "--workers", "1", "--json"]
+    argv += ["--out", str(tmp_path / "out")]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    payload = json.loads(captured.out)
+    holdout = payload["holdout"]
+    assert holdout["seed"] == SEED + 1 and holdout["safe"] is True
+    # The shipped gate is both the recommendation and the configuration run now: it runs
+    # once, over the other seed's people, with the figures a sweep of them alone gives.
+    shipped = Thresholds.of(load_controller_config(None))
+    assert payload["recommended"]["thresholds"] == shipped.as_dict()
+    job = SweepJob(
+        load_population(tmp_path / "tiny.toml"),
+        load_controller_config(None),
+        (shipped,),
+        2,
+        SEED + 1,
+    )
+    alone = candidate_metrics(shipped, run_local(job, workers=1)).as_json()
+    assert holdout["recommended"] == holdout["current"] == alone
+    assert "tune: holdout, 1 candidates x 2 takers of seed 6" in captured.err
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert f"## Out of sample: 2 takers of seed {SEED + 1}" in report
+    header = (tmp_path / "out" / "controller.toml").read_text().split("[gate]")[0]
+    assert f"# Out of sample (2 takers of seed {SEED + 1}): drop 0.00 %" in header
+
+
+def test_a_holdout_of_the_same_seed_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["tune", "--episodes", "1", "--seed", "3", "--holdout-seed", "3"]
+    assert main(argv + ["--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--holdout-seed must differ from --seed (both 3)" in err
+    assert main(["tune", "--holdout-seed", "-1", "--out", str(tmp_path)]) == 2
+    assert "--holdout-seed must be >= 0 (got -1)" in capsys.readouterr().err
+
+
+def test_a_recommendation_unsafe_out_of_sample_is_said_so() -> None:
+    from handover.tune.report import Holdout, candidate_metrics, holdout_summary, report_markdown
+
+    def result(candidate: int, index: int, outcome: str, cmd: float) -> EpisodeResult:
+        return EpisodeResult(candidate, index, f"p{index}", "released", outcome, 5.0, cmd,
+                             cmd + 0.2, cmd - 5.0, None)  # fmt: skip
+
+    rec, cur = Thresholds(0.1, 2.5, 0.02, 0.2, 1.5), Thresholds.of(load_controller_config(None))
+    sweep = [
+        candidate_metrics(rec, [result(0, i, "released", 5.2) for i in range(4)]),
+        candidate_metrics(cur, [result(1, i, "released", 5.3) for i in range(4)]),
+    ]
+    # On the other seed the recommendation opens before one person's take: dropped.
+    held_out = [
+        candidate_metrics(rec, [result(0, 0, "dropped", 4.9)] + [result(0, 1, "released", 5.2)]),
+        candidate_metrics(cur, [result(1, i, "released", 5.3) for i in range(2)]),
+    ]
+    holdout = Holdout(9, held_out, [0, 1], {0: 1})
+    assert holdout.safe is False and holdout.as_json()["safe"] is False
+    assert holdout.as_json()["current"] == held_out[1].as_json()
+    text = holdout_summary(holdout)
+    assert "drop 50.00 %" in text and "NOT SAFE out of sample: 1 unsafe episodes" in text
+    report = report_markdown(sweep, 0, [0, 1], load_population(None), 7, {}, 1, holdout)
+    section = report.split("## Out of sample: 2 takers of seed 9")[1].split("## Candidates")[0]
+    assert "| c00 | recommended | 50.00 %" in section and "| c01 | current | 0.00 %" in section
+    assert "holdout/failures/c00/" in section

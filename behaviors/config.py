@@ -93,9 +93,10 @@ class GateThresholds:
     wobble drifts at a fraction of that. So a lift of ``fast_lift_n`` (below ``min_lift_n``)
     also counts when it rose by at least ``fast_rise_n`` over the last ``fast_window_s`` of
     the gate's readings (same share and push rules). ``fast_window_s = 0`` switches it off.
-    The rate is 15 N/s (0.75 N in 50 ms): at 10 N/s (sessions 8-11) the wobble of a 13-15 N
-    grip passed for a take in 3 of 2,000 takers of seed 8 (0.64-0.67 N in 50 ms at 1-1.1 N
-    of lift, docs/tuning.md, "Session 12").
+    The rate is 15.5 N/s (0.62 N in 40 ms): at 10 N/s (sessions 8-11) the wobble of a 13-15 N
+    grip passed for a take in 3 of 2,000 takers of seed 8 (docs/tuning.md, "Session 12");
+    the 40 ms window (50 ms in session 12) lags a take less for the same margin over what
+    grips do before any take (docs/tuning.md, "Session 13").
     """
 
     min_load_share: float = 0.1  # [1] share of the payload's weight the person carries
@@ -108,8 +109,8 @@ class GateThresholds:
     onset_lift_cap_n: float = 1.0  # [N] at most this much of the onset's lift is discounted
     onset_window_s: float = 0.2  # [s] the onset is the highest lift read within this
     fast_lift_n: float = 1.0  # [N] a lift this high counts if it rose fast:
-    fast_rise_n: float = 0.75  # [N] ... by at least this (15 N/s)
-    fast_window_s: float = 0.05  # [s] ... over this long (0: no fast path)
+    fast_rise_n: float = 0.62  # [N] ... by at least this (15.5 N/s)
+    fast_window_s: float = 0.04  # [s] ... over this long (0: no fast path)
     sensor_step_k: float = 4.0  # [1] a one-cycle change above k x its RMS is a sensor step
     sensor_step_min_n: float = 0.5  # [N] ... and above this
 

@@ -46,9 +46,9 @@ _ALWAYS = frozenset({"fault_detected"})
 _EPS_S = 1e-9
 
 #: The held-mass estimate's low-pass gain per cycle that the sensor-step guard copies: the
-#: loop's estimator (a 20 ms time constant at 500 Hz) unless the loop sets its own
+#: loop's estimator (a 10 ms time constant at 500 Hz) unless the loop sets its own
 #: (:meth:`HandoverController.match_held_mass_filter`).
-HELD_MASS_GAIN = 0.1
+HELD_MASS_GAIN = 0.2
 
 
 def _accepting_states() -> dict[str, frozenset[str]]:

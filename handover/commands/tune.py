@@ -4,7 +4,9 @@ Runs N sampled people per candidate setting of (min_load_share, min_pull_n, dwel
 grace_s) in parallel worker processes (or on a Ray cluster), then reports per candidate the
 drop, false-release and kept rates, the release latency and the tug time, plots the Pareto
 front, writes the recommended thresholds as a controller configuration, every failing
-episode as a replayable scenario file, and a short report (docs/tuning.md).
+episode as a replayable scenario file, and a short report (docs/tuning.md). With
+``--holdout-seed`` the recommendation is then run over takers of another seed, people it
+was not chosen on, and the report says how it does there.
 """
 
 from __future__ import annotations

@@ -305,11 +305,10 @@ def _holdout_section(holdout: Holdout | None) -> list[str]:
         )
     lines += ["", holdout_summary(holdout), ""]
     if holdout.failures:
-        lines += [
-            "Its failing episodes are under `holdout/failures/c00/` (the recommendation) and "
-            "`holdout/failures/c01/` (the configuration run now), replayed like the others.",
-            "",
-        ]
+        where = "`holdout/failures/c00/` (the recommendation)"
+        if len(holdout.picks) > 1:
+            where += " and `holdout/failures/c01/` (the configuration run now)"
+        lines += [f"Their failing episodes are under {where}, replayed like the others.", ""]
     return lines
 
 

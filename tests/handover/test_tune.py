@@ -325,4 +325,9 @@ def test_a_recommendation_unsafe_out_of_sample_is_said_so() -> None:
     report = report_markdown(sweep, 0, [0, 1], load_population(None), 7, {}, 1, holdout)
     section = report.split("## Out of sample: 2 takers of seed 9")[1].split("## Candidates")[0]
     assert "| c00 | recommended | 50.00 %" in section and "| c01 | current | 0.00 %" in section
-    assert "holdout/failures/c00/" in section
+    both = "`holdout/failures/c00/` (the recommendation) and `holdout/failures/c01/`"
+    assert both in section
+    # One candidate when the recommendation is the configuration run now: one folder.
+    alone = Holdout(9, held_out[:1], [0], {0: 1})
+    text = report_markdown(sweep, 0, [0, 1], load_population(None), 7, {}, 0, alone)
+    assert "| c00 | recommended, current |" in text and "c01/" not in text

@@ -37,7 +37,7 @@ from robot.model import InertialParams, UR5eModel
 from robot.motion import JointTrajectory, MotionLimits, solve_ik
 
 #: Time constant of the held-mass estimate [s]. The gate reads it every cycle, so its lag is
-#: release latency: 10 ms lags a take about 10 ms less than the 20 ms of sessions 4-12, and
+#: release latency: 10 ms lags a take about 10 ms less than the 20 ms before session 13, and
 #: its noise (0.05 N, 5 g, from 0.15 N per sample; 20 ms: 0.03 N) stays far under the newton
 #: a firm grip's own wobble shows before any take (docs/tuning.md, "Session 13").
 HELD_MASS_TAU_S = 0.01

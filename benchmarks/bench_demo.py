@@ -1,4 +1,4 @@
-"""Figures of the handover demo over every shipped scenario (issue 8's benchmark).
+"""Figures of the handover demo over every shipped scenario (the README's demo figures).
 
 Prints, per scenario, the outcome against its expectation, the release latency (release
 command minus the ground-truth take start), the controller's per-cycle compute (p50, p99,

@@ -5,7 +5,7 @@ Samples takers of the shipped population and runs, in this process:
 1. ``--exact``'s way: one full episode per (candidate, person) pair, with the shipped
    thresholds (every candidate's episode costs about the same) -- CPU time per episode;
 2. the default way: :func:`handover.tune.shared.run_person` for the default candidates (32) --
-   CPU time per person, i.e. per 16 episodes, and how each result was found;
+   CPU time per person, i.e. per one episode of each candidate, and how each result was found;
 
 then the default way through the sweep's worker pool, and projects the wall time of 2,000
 episodes per candidate for the default grid on this machine's cores.

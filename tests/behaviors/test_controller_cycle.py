@@ -269,9 +269,9 @@ def test_a_lift_under_the_floor_that_rises_at_a_takes_pace_releases(make_rig: ty
 
 
 def test_a_grip_swinging_up_at_13_n_per_s_is_no_fast_take(make_rig: type[Rig]) -> None:
-    # Seed 8's three unsafe takers (sessions 8-11): a 13-15 N grip's wobble swung the lift
-    # from -0.5 N to 1.1-1.6 N at 12-13 N/s before any take, and the 10 N/s fast take opened
-    # the gripper on it. The shipped 15.5 N/s does not; 12.5 N/s (0.5 N in 40 ms) would.
+    # Seed 8's firmest grips: a 13-15 N grip's wobble swings the lift from -0.5 N to
+    # 1.1-1.6 N at 12-13 N/s before any take. The shipped 15.5 N/s fast take does not open the
+    # gripper on it; 12.5 N/s (0.5 N in 40 ms) would.
     def swing(rig: Rig) -> list[ControllerOutputs]:
         rig.to_engaged()
         outs = rig.run(0.3, held_mass_kg=PAYLOAD_KG + 0.5 / 9.81)  # pressed down 0.5 N
@@ -280,8 +280,8 @@ def test_a_grip_swinging_up_at_13_n_per_s_is_no_fast_take(make_rig: type[Rig]) -
 
     assert {o.state for o in swing(make_rig())} == {"engaged"}
     rig = make_rig()
-    old = replace(rig.config.gate, fast_rise_n=0.5)
-    assert "releasing" in {o.state for o in swing(make_rig(replace(rig.config, gate=old)))}
+    slower = replace(rig.config.gate, fast_rise_n=0.5)
+    assert "releasing" in {o.state for o in swing(make_rig(replace(rig.config, gate=slower)))}
 
 
 def test_a_lift_that_drifts_up_slowly_needs_the_full_floor(make_rig: type[Rig]) -> None:

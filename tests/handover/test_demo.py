@@ -144,8 +144,8 @@ def test_a_sensor_step_while_the_person_only_grabs_never_opens_the_gripper(
     tmp_path: Path, kind: str, magnitude: float, duration: float, mass: float
 ) -> None:
     """The person grabs and never takes the load; the sensor steps meanwhile. The bias jumps
-    and the spike opened the gripper (dropped) before the release gate discounted sensor
-    steps; the short dropout, too short for the frozen-reading rule, is a step there too."""
+    and the spike are steps the release gate must discount (its step guard); the short
+    dropout, too short for the frozen-reading rule, is a step too."""
     path = tmp_path / "scenario.toml"
     path.write_text(
         _GRAB_NO_TAKE.format(kind=kind, magnitude=magnitude, duration=duration, mass=mass)

@@ -263,10 +263,10 @@ def test_a_known_zero_baseline_keeps_one_noisy_first_sample_from_looking_like_a_
 
 def test_a_noisy_sensor_after_a_reset_opens_no_contact_and_learns_its_noise() -> None:
     """A UR5e's wrist sensor with 0.28 N of noise per axis and a 0.3 N residual of the new load
-    model, right after the loop's reset: the gate must start deaf and learn this noise. Its
-    thresholds used to start at the bare floors (0.3 / 0.2 N): the noise's low-passed
-    magnitude then stayed above the off threshold, the noise was never learnt, and the noise
-    itself opened a contact that never ended (sampled takers froze in transport_paused)."""
+    model, right after the loop's reset: the gate must start deaf and learn this noise.
+    Thresholds starting at the bare floors (0.3 / 0.2 N) would never learn it: the noise's
+    low-passed magnitude stays above the off threshold, and the noise itself would open a
+    contact that never ends (sampled takers would freeze in transport_paused)."""
     torch.set_num_threads(1)
     detector = GestureDetector.default()
     for seed in range(3):

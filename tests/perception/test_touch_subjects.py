@@ -103,8 +103,8 @@ def test_no_contact_is_small_noise_around_a_slowly_drifting_offset() -> None:
 
 
 def test_a_slow_person_with_long_ramps_still_draws_valid_sustained_gestures() -> None:
-    # Long ramps and quick durations used to draw a touch or grab shorter than its own rise
-    # and release (make_splits(n_subjects=96) stopped at subject 70).
+    # Long ramps and quick durations must still draw a touch or grab longer than its own rise
+    # and release (subject 70 of make_splits(n_subjects=96) is such a person).
     slow = Subject(subject_id=0, speed=0.3, ramp_s=0.6)
     rng = np.random.default_rng(0)
     for _ in range(200):

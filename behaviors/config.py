@@ -5,8 +5,9 @@ bumps, the come-closer cue, safety limits, the re-zero at the handover pose, spe
 person), gathered in :class:`ControllerConfig`. ``sim_configs/controller.toml`` holds the same
 fields with their units; command code loads it with
 ``handover.config.load_dataclass(ControllerConfig, path)`` (behaviors/ does not import
-handover/). Every ``__post_init__`` checks its ranges and raises :class:`ParameterError`
-(a ``ValueError`` naming the field and the value).
+handover/). Every ``__post_init__`` checks its ranges and raises
+:class:`perception.errors.ParameterError` (a ``ValueError`` naming the field and the value;
+behaviors/ sits on perception/ and shares its parameter error rather than define another).
 """
 
 from __future__ import annotations
@@ -14,18 +15,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from perception.errors import ParameterError
+
 #: Horizontal direction in the base frame (x, y); need not be normalised.
 DirectionXY = tuple[float, float]
-
-
-class ParameterError(ValueError):
-    """A controller parameter is out of range: names the field and the value."""
-
-    def __init__(self, field: str, value: object, reason: str) -> None:
-        self.field = field
-        self.value = value
-        self.reason = reason
-        super().__init__(f"{field} = {value!r}: {reason}")
 
 
 def _positive(obj: object, *names: str) -> None:

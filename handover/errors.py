@@ -1,9 +1,10 @@
 """The project's exception tree as the application sees it.
 
-``HandoverError`` is the root for everything raised in ``handover/`` and ``behaviors/``.
-The leaf layers (``robot/``, ``perception/``) may not import anything above them, so they
-carry their own roots (``RobotError``, ``PerceptionError``); :data:`USER_ERRORS` is the
-tuple the CLI catches to print one line and exit 2 instead of a traceback.
+``HandoverError`` is the root for everything raised in ``handover/``. The layers below may
+not import anything above them, so the leaf layers carry their own roots (``RobotError``,
+``PerceptionError``) and ``behaviors/`` raises perception's ``ParameterError`` for its
+configuration; :data:`USER_ERRORS` is the tuple the CLI catches to print one line and exit 2
+instead of a traceback.
 """
 
 from __future__ import annotations
@@ -29,10 +30,6 @@ class ConfigError(UserError, ValueError):
         self.reason = reason
         where = f"{path}: " if path else ""
         super().__init__(f"{where}{field}: {reason}")
-
-
-class SafetyFault(HandoverError):
-    """The controller stopped because a safety rule fired (never opens the gripper)."""
 
 
 USER_ERRORS: tuple[type[BaseException], ...] = (UserError, RobotUserError, PerceptionUserError)

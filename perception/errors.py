@@ -2,6 +2,8 @@
 
 ``perception/`` imports nothing else of the project, so its root, :class:`PerceptionError`,
 stands beside ``robot.errors.RobotError``; ``handover.errors`` ties them together for the CLI.
+``behaviors/``, which sits on perception/, raises :class:`ParameterError` for its own
+configuration too.
 """
 
 from __future__ import annotations

@@ -13,7 +13,6 @@ from behaviors.config import (
     CueConfig,
     GateThresholds,
     GestureTiming,
-    ParameterError,
     SafetyLimits,
     SpeedLimits,
     Timeouts,
@@ -21,6 +20,7 @@ from behaviors.config import (
 )
 from handover.config import SIM_CONFIGS, from_mapping, load_dataclass
 from handover.errors import ConfigError
+from perception.errors import ParameterError
 
 
 def test_the_committed_toml_sets_every_field_to_its_documented_default() -> None:

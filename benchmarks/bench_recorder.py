@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from handover.record.cycle import CycleRecord
-from handover.record.mcap_log import EpisodeRecorder, read_episode
+from handover.record.reader import read_episode
+from handover.record.writer import EpisodeRecorder
 from perception.gestures import LABELS, Gesture, GestureEvent
 
 N_CYCLES = 10_000

@@ -360,7 +360,7 @@ def build_loop(
 def finish_outputs(out_dir: Path, summary: dict[str, Any]) -> None:
     """Write ``summary.json`` and the timeline PNG beside the episode's MCAP."""
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    from handover.record.mcap_log import read_episode
+    from handover.record.reader import read_episode
     from handover.record.timeline import plot_timeline
 
     plot_timeline(read_episode(out_dir / "episode.mcap"), out_dir / "timeline.png")
@@ -517,6 +517,6 @@ def open_recorder(out_dir: Path | None, start_method: str | None = None) -> Any:
     ``start_method``: how its writer process starts (see ``EpisodeRecorder``)."""
     if out_dir is None:
         return None
-    from handover.record.mcap_log import EpisodeRecorder
+    from handover.record.writer import EpisodeRecorder
 
     return EpisodeRecorder(out_dir / "episode.mcap", start_method=start_method)

@@ -32,4 +32,16 @@ class ConfigError(UserError, ValueError):
         super().__init__(f"{where}{field}: {reason}")
 
 
+class RecorderClosedError(HandoverError):
+    """An episode recorder was written to after it was closed."""
+
+
+class WriterProcessError(HandoverError):
+    """The episode log's writing process failed (its own error message follows)."""
+
+
+class EpisodeFileError(UserError):
+    """A file given as an episode log is missing or is not one."""
+
+
 USER_ERRORS: tuple[type[BaseException], ...] = (UserError, RobotUserError, PerceptionUserError)

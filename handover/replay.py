@@ -40,7 +40,7 @@ from handover.episode import (
 from handover.errors import UserError
 from handover.loop import rotation_from_rpy
 from handover.record.cycle import CycleRecord
-from handover.record.mcap_log import EpisodeLog, read_episode
+from handover.record.reader import EpisodeLog, read_episode
 from robot.backend import BackendContext, RobotState
 from robot.compensation import ContactWrench
 from robot.model import ROBOTIQ_2F85, InertialParams, UR5eModel

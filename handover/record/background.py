@@ -5,13 +5,13 @@ cycle in-process: the largest single cost of a simulated episode, and on a real 
 the 500 Hz loop should not carry. :class:`WriterProcess` moves it to a child process: the
 loop's side turns each :class:`~handover.record.cycle.CycleRecord` into plain Python values
 (a few microseconds), sends them in batches of :data:`BATCH_CYCLES` over a pipe, and the
-child runs the in-process :class:`~handover.record.mcap_log.EpisodeRecorder` on them. The file
+child runs the in-process :class:`~handover.record.writer.EpisodeRecorder` on them. The file
 is byte-identical to writing in-process (a test compares them); nothing of the simulation
-depends on the child, so an episode is as deterministic as before.
+depends on the child, so an episode is as deterministic as one written in-process.
 
 Failure handling: the child ignores SIGINT (the parent's ``close`` finishes the file after a
 Ctrl-C); if the parent dies, the pipe's end-of-file makes the child finish the file; an error
-in the child (disk full) reaches the parent as :class:`~handover.record.mcap_log.RecordingError`
+in the child (disk full) reaches the parent as :class:`~handover.errors.WriterProcessError`
 on the next batch or at ``close``.
 """
 
@@ -26,15 +26,11 @@ from typing import Any
 
 import numpy as np
 
-from handover.errors import HandoverError
+from handover.errors import WriterProcessError
 from handover.record.cycle import CycleRecord
 
 #: Cycles per message to the child: 0.5 s of the loop, about 40 KB pickled.
 BATCH_CYCLES = 250
-
-
-class WriterProcessError(HandoverError):
-    """The writing process failed (its own error message follows)."""
 
 
 def pack(record: CycleRecord) -> tuple[Any, ...]:
@@ -96,7 +92,7 @@ def _serve(conn: Connection, parent_end: Connection | None, path: str, fast_appe
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if parent_end is not None:
         parent_end.close()  # a forked child holds a copy: without this, no EOF if the parent dies
-    from handover.record.mcap_log import EpisodeRecorder
+    from handover.record.writer import EpisodeRecorder
 
     reply: tuple[str, str | None] = ("ok", None)
     try:

@@ -19,6 +19,9 @@ from typing import Any
 
 from perception.gestures import LABELS
 
+#: Written as the ``episode`` metadata record of every log; a reader checks it.
+FORMAT = {"format": "haptic-handover/episode", "version": 1}
+
 JOINT_NAMES: tuple[str, ...] = (
     "shoulder_pan_joint",
     "shoulder_lift_joint",

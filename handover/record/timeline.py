@@ -27,7 +27,7 @@ from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from handover.record.mcap_log import EpisodeLog  # noqa: E402
+from handover.record.reader import EpisodeLog  # noqa: E402
 from perception.gestures import LABELS, GestureEvent  # noqa: E402
 
 _GESTURE_COLOURS = {

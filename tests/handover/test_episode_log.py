@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from handover.cli import main
-from handover.record.mcap_log import EpisodeLog, read_episode
+from handover.record.reader import EpisodeLog, read_episode
 from handover.replay import replay_episode
 
 SUMMARY_KEYS = {

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from handover.record.cycle import CycleRecord
-from handover.record.mcap_log import EpisodeRecorder, read_episode
+from handover.record.reader import read_episode
 from handover.record.timeline import plot_timeline
+from handover.record.writer import EpisodeRecorder
 from perception.gestures import LABELS, Gesture, GestureEvent
 
 PERIOD_S = 0.002

@@ -12,16 +12,12 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from handover.errors import UserError
+from handover.errors import EpisodeFileError, RecorderClosedError, UserError, WriterProcessError
 from handover.record import schemas
-from handover.record.background import BATCH_CYCLES, WriterProcessError
+from handover.record.background import BATCH_CYCLES
 from handover.record.cycle import CycleRecord
-from handover.record.mcap_log import (
-    EpisodeFileError,
-    EpisodeRecorder,
-    RecordingError,
-    read_episode,
-)
+from handover.record.reader import read_episode
+from handover.record.writer import EpisodeRecorder
 from perception.gestures import LABELS, Gesture, GestureEvent
 
 PERIOD_S = 0.002
@@ -204,9 +200,9 @@ def test_a_closed_recorder_refuses_writes_and_closes_twice(tmp_path: Path) -> No
     rec = EpisodeRecorder(tmp_path / "sub" / "episode.mcap")
     rec.close()
     rec.close()
-    with pytest.raises(RecordingError, match="closed"):
+    with pytest.raises(RecorderClosedError, match="closed"):
         rec.write(_episode(1)[0])
-    with pytest.raises(RecordingError, match="closed"):
+    with pytest.raises(RecorderClosedError, match="closed"):
         rec.write_metadata({"summary": {}})
 
 

@@ -27,11 +27,8 @@ from torch.nn import functional as F
 
 from perception.errors import ParameterError
 from perception.gestures import LABELS
-from perception.models.detector_model import (
-    Architecture,
-    DetectorModel,
-    DetectorModelHeader,
-)
+from perception.models.detector_header import Architecture, DetectorModelHeader
+from perception.models.detector_model import DetectorModel
 from perception.models.detector_net import DetectorNet
 from perception.recording import UNLABELLED, Recording
 

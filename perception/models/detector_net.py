@@ -1,7 +1,7 @@
 """The detector's network as a torch module, for training and batch inference.
 
 Imported only where torch is needed (training, ``DetectorModel.net``, ``predict_proba``): the
-500 Hz path runs the same network in numpy (``detector_model._WindowKernel``), so a process
+500 Hz path runs the same network in numpy (``detector_kernel.WindowKernel``), so a process
 that only detects never imports torch (about 2.6 s of start-up here).
 """
 
@@ -13,7 +13,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from perception.models.detector_model import Architecture, conv_output_length, conv_padding
+from perception.models.detector_header import Architecture, conv_output_length, conv_padding
 
 
 class DetectorNet(nn.Module):

@@ -14,14 +14,13 @@ import torch
 
 from perception.errors import ModelFileError, ParameterError
 from perception.gestures import LABELS, Gesture
+from perception.models.detector_header import Architecture, DetectorModelHeader
 from perception.models.detector_model import (
-    Architecture,
     DetectorModel,
-    DetectorModelHeader,
-    _read_state_file,
     default_model_path,
     load_default_detector_model,
 )
+from perception.models.torch_state_file import read_state_file
 from perception.recording import Recording, events_from_labels
 from perception.training import TrainingConfig, Windows, fit, streaming_windows
 
@@ -165,7 +164,7 @@ def test_one_window_fast_path_sees_new_weights() -> None:
 
 def test_the_torch_free_reader_reads_exactly_what_torch_load_reads() -> None:
     path = default_model_path()
-    ours = _read_state_file(path)
+    ours = read_state_file(path)
     theirs = torch.load(path, map_location="cpu", weights_only=True)
     assert ours["header"] == theirs["header"] and ours["format"] == theirs["format"]
     assert list(ours["state_dict"]) == list(theirs["state_dict"])

@@ -23,12 +23,9 @@ import numpy as np
 from behaviors.chart import HandoverChart
 from behaviors.commands import LoadChange, MotionCommand, Outcome, Stop
 from behaviors.config import ControllerConfig
+from behaviors.gate_trackers import DwellTracker, LiftRise, OnsetLift, StepGuard
 from behaviors.release_gate import (
-    DwellTracker,
     GateVerdict,
-    LiftRise,
-    OnsetLift,
-    StepGuard,
     away_direction_xy,
     carried_force_n,
     carried_limit_n,

@@ -13,7 +13,7 @@ both for a grid of windows and rates:
   nothing. Sampled takers of the shipped population run with the gate shut (the tuner's
   reference episodes, :func:`handover.tune.shared.reference_config`); the rise over each
   window comes from the lift the gate read, restarted where the controller restarts its own
-  (:class:`behaviors.release_gate.LiftRise`: on entering ``engaged`` and until the grab's
+  (:class:`behaviors.gate_trackers.LiftRise`: on entering ``engaged`` and until the grab's
   onset has settled).
 - **latency**: the shipped scenarios that expect ``released``, each run as a full episode
   with that window and rate: their release latency median (issue 8: <= 200 ms) and the

@@ -41,7 +41,8 @@ from dataclasses import asdict, dataclass, replace
 
 from behaviors.config import ControllerConfig, GateThresholds
 from behaviors.controller import ControllerOutputs
-from behaviors.release_gate import DwellTracker, gate_step
+from behaviors.gate_trackers import DwellTracker
+from behaviors.release_gate import gate_step
 from handover.record.cycle import CycleRecord
 from handover.tune.population import sample_scenario
 from handover.tune.sweep import EpisodeResult, SweepJob, run_task

@@ -15,7 +15,8 @@ import pytest
 from behaviors_rig import Rig
 
 from behaviors.config import ControllerConfig, GateThresholds
-from behaviors.release_gate import GRAVITY_M_S2, OnsetLift, carried_force_n
+from behaviors.gate_trackers import OnsetLift
+from behaviors.release_gate import GRAVITY_M_S2, carried_force_n
 from perception.gestures import Gesture, GestureEvent
 
 LIGHT_KG = 0.106  # the object of the dropped episode

@@ -9,11 +9,9 @@ import numpy as np
 import pytest
 
 from behaviors.config import GateThresholds
+from behaviors.gate_trackers import DwellTracker, LiftRise, StepGuard
 from behaviors.release_gate import (
-    DwellTracker,
     GateInputs,
-    LiftRise,
-    StepGuard,
     away_direction_xy,
     carried_limit_n,
     gate_condition,

@@ -28,8 +28,8 @@ from robot.backend import GripperState
 from robot.compensation import CompensationSettings, JointAccelerationEstimator, WristCompensator
 from robot.identification import calibrate_payload, move_to
 from robot.model import ROBOTIQ_2F85, InertialParams, UR5eModel
-from robot.motion import JointTrajectory, MotionLimits
 from robot.sim import SensorParams, SimParams, SimUR5e
+from robot.trajectory import JointTrajectory, MotionLimits
 
 OBJECT_MASSES_KG = (0.2, 1.0, 2.0)
 HOME_RAD = np.array([0.0, -1.9, 1.9, -1.57, -1.57, 0.0])

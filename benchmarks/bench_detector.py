@@ -161,8 +161,8 @@ def arm_false_onsets(detector: GestureDetector, seed: int, minutes: float) -> tu
     from robot.compensation import JointAccelerationEstimator, WristCompensator
     from robot.identification import calibrate_payload
     from robot.model import InertialParams, UR5eModel
-    from robot.motion import JointTrajectory, MotionLimits
     from robot.sim import SimParams, SimUR5e
+    from robot.trajectory import JointTrajectory, MotionLimits
 
     rng = np.random.default_rng([seed, 99])
     home = np.array([0.0, -1.9, 1.9, -1.57, -1.57, 0.0])

@@ -34,8 +34,8 @@ import numpy as np
 import pinocchio as pin
 
 from robot.model import InertialParams, UR5eModel
-from robot.motion import JointTrajectory, MotionLimits
 from robot.sim import SimParams, SimUR5e
+from robot.trajectory import JointTrajectory, MotionLimits
 
 RUNS = 7
 STEPS = 2500  # 5 s of simulated time per run

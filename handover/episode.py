@@ -44,9 +44,10 @@ from handover.world.scenario import FaultSpec, Scenario
 from handover.world.sim_params import load_sim_params
 from perception.detector import GestureDetector
 from robot.backend import Backend
+from robot.ik import solve_ik
 from robot.model import ROBOTIQ_2F85, InertialParams, UR5eModel
-from robot.motion import MotionLimits, solve_ik
 from robot.sim.backend import SimUR5e
+from robot.trajectory import MotionLimits
 
 #: Where the object is picked and the arm retreats to: flange position, base frame [m].
 HOME_POSITION_M = (0.35, 0.2, 0.25)

@@ -33,8 +33,9 @@ from robot.backend import Backend, GripperState, RobotState
 from robot.compensation import JointAccelerationEstimator, WristCompensator
 from robot.errors import RobotError
 from robot.identification import HeldMassEstimator
+from robot.ik import solve_ik
 from robot.model import InertialParams, UR5eModel
-from robot.motion import JointTrajectory, MotionLimits, solve_ik
+from robot.trajectory import JointTrajectory, MotionLimits
 
 #: Time constant of the held-mass estimate [s]. The gate reads it every cycle, so its lag is
 #: release latency: 10 ms lags a take about 10 ms less than the 20 ms before session 13, and

@@ -34,6 +34,10 @@ class UnreachableError(RobotUserError):
     """Inverse kinematics found no configuration within the joint limits."""
 
 
+class TrajectoryError(RobotError):
+    """Ruckig refused to compute a trajectory (an internal fault, not a user input)."""
+
+
 class IllConditionedError(RobotUserError):
     """An identification problem is too poorly conditioned to trust its answer."""
 

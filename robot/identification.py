@@ -25,7 +25,7 @@ import pinocchio as pin
 from robot.backend import Backend
 from robot.errors import BackendError, IllConditionedError, ParameterError
 from robot.model import GRAVITY_M_S2, InertialParams, UR5eModel
-from robot.motion import JointTrajectory, MotionLimits
+from robot.trajectory import JointTrajectory, MotionLimits
 
 #: Condition number (unit-norm columns) above which the pose set is refused.
 MAX_CONDITION_NUMBER = 15.0

@@ -73,8 +73,8 @@ def run(args: argparse.Namespace) -> int:
     from robot.compensation import JointAccelerationEstimator, WristCompensator
     from robot.identification import calibrate_payload, move_to
     from robot.model import InertialParams, UR5eModel
-    from robot.motion import JointTrajectory, MotionLimits
     from robot.sim import ArmParams, GripperParams, SensorParams, SimParams, SimUR5e
+    from robot.trajectory import JointTrajectory, MotionLimits
 
     rng = np.random.default_rng(args.seed)
     object_rng, sim_rng = rng.spawn(2)

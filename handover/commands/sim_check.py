@@ -126,7 +126,7 @@ def _motion_phase(
 ) -> dict[str, Any]:
     import numpy as np
 
-    from robot.motion import JointTrajectory, MotionLimits
+    from robot.trajectory import JointTrajectory, MotionLimits
 
     home = np.array(HOME_RAD)
     trajectory = JointTrajectory(sim.read().q_rad, MotionLimits(*MOTION_LIMITS), sim.period_s)

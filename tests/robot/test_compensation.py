@@ -15,8 +15,8 @@ from robot.compensation import (
 from robot.errors import ParameterError
 from robot.identification import PayloadEstimate, calibrate_payload, calibration_poses, move_to
 from robot.model import GRAVITY_M_S2, ROBOTIQ_2F85, InertialParams, UR5eModel
-from robot.motion import JointTrajectory, MotionLimits
 from robot.sim import SimParams, SimUR5e
+from robot.trajectory import JointTrajectory, MotionLimits
 
 OBJECT = InertialParams(1.5, (-0.01, 0.015, 0.15), (1e-3, 1e-3, 6e-4, 0.0, 0.0, 0.0))
 Q_HOME = np.array([0.0, -1.9, 1.9, -1.57, -1.57, 0.0])

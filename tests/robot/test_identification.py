@@ -18,8 +18,8 @@ from robot.identification import (
     static_regressor,
 )
 from robot.model import GRAVITY_M_S2, ROBOTIQ_2F85, InertialParams, UR5eModel
-from robot.motion import MotionLimits
 from robot.sim import SimParams, SimUR5e
+from robot.trajectory import MotionLimits
 
 OBJECT = InertialParams(0.6, (0.012, -0.008, 0.16), (6e-4, 6e-4, 4e-4, 0.0, 0.0, 0.0))
 Q_HOME = np.array([0.0, -1.9, 1.9, -1.57, -1.57, 0.0])

@@ -8,8 +8,8 @@ import pytest
 from robot.backend import Backend
 from robot.errors import BackendError, ParameterError
 from robot.model import ROBOTIQ_2F85, InertialParams, dh_forward_kinematics
-from robot.motion import JointTrajectory, MotionLimits
 from robot.sim import ArmParams, SensorParams, SimParams, SimUR5e
+from robot.trajectory import JointTrajectory, MotionLimits
 
 Q_HOME = np.array([0.0, -1.9, 1.9, -1.57, -1.57, 0.0])
 ONE_KG = InertialParams(1.0, (0.0, 0.01, 0.08), (1e-3, 1e-3, 1e-3, 0.0, 0.0, 0.0))

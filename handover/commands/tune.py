@@ -7,6 +7,9 @@ front, writes the recommended thresholds as a controller configuration, every fa
 episode as a replayable scenario file, and a short report (docs/tuning.md). With
 ``--holdout-seed`` the recommendation is then run over takers of another seed, people it
 was not chosen on, and the report says how it does there.
+
+This module parses and checks the arguments and prints the result; the run itself is
+:func:`handover.tune.run.run_tuning`.
 """
 
 from __future__ import annotations
@@ -15,6 +18,10 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from handover.tune.run import TuningResult
 
 NAME = "tune"
 HELP = "tune the release thresholds over a population of simulated takers"
@@ -109,131 +116,47 @@ def run(args: argparse.Namespace) -> int:
             "would only repeat the sweep"
         )
 
-    from handover.episode import load_controller_config
-    from handover.tune.artifacts import config_toml, plot_pareto, write_failures
-    from handover.tune.population import load_population
-    from handover.tune.report import (
-        CandidateMetrics,
-        Holdout,
-        candidate_metrics,
-        holdout_summary,
-        pareto_front,
-        recommend,
-        report_markdown,
-    )
-    from handover.tune.sweep import (
-        EpisodeResult,
-        ProgressBar,
-        SearchGrid,
-        SweepJob,
-        by_candidate,
-        default_workers,
-        load_grid,
-        run_local,
-        with_current,
-    )
+    from handover.tune.run import TuningRequest, run_tuning
 
-    population = load_population(args.population)
-    base = load_controller_config(args.config)
-    grid = load_grid(args.grid, base) if args.grid else SearchGrid()
-    candidates, current = with_current(grid.candidates(), base)
-    job = SweepJob(population, base, candidates, args.episodes, args.seed, exact=args.exact)
     out_dir: Path = args.out or Path("runs") / f"tune-{args.seed}"
-    out_dir.mkdir(parents=True, exist_ok=True)
-
-    total = len(job.tasks())
-    workers = args.workers or default_workers()
-    units = len(job.units())
-    where = f"Ray at {args.ray}" if args.ray else f"{min(workers, units)} worker processes"
-    how = "each its own episode" if args.exact else "sharing reference episodes per taker"
-    sys.stderr.write(
-        f"tune: {len(candidates)} candidates x {args.episodes} takers = {total} episodes "
-        f"({how}) on {where}\n"
+    request = TuningRequest(
+        out_dir=out_dir,
+        episodes=args.episodes,
+        seed=args.seed,
+        population_path=args.population,
+        config_path=args.config,
+        grid_path=args.grid,
+        holdout_seed=args.holdout_seed,
+        exact=args.exact,
+        workers=args.workers,
+        ray_address=args.ray,
     )
-
-    def sweep(sweep_job: SweepJob) -> tuple[list[CandidateMetrics], list[EpisodeResult]]:
-        progress = ProgressBar(len(sweep_job.tasks()))
-        if args.ray is not None:
-            from handover.tune.ray_backend import run_ray
-
-            results = run_ray(args.ray, sweep_job, progress)
-        else:
-            results = run_local(sweep_job, workers, progress)
-        n = len(sweep_job.candidates)
-        metrics = [
-            candidate_metrics(sweep_job.candidates[c], rs)
-            for c, rs in enumerate(by_candidate(results, n))
-        ]
-        return metrics, results
-
-    metrics, results = sweep(job)
-    chosen = recommend(metrics)
-    front = pareto_front(metrics)
-    recommended = metrics[chosen]
-    holdout: Holdout | None = None
-    if args.holdout_seed is not None:
-        # The recommendation, and the configuration run now, on people they were not
-        # chosen on: a threshold picked among many on one sample is fitted to its rarest
-        # grips (docs/tuning.md, "Session 12": seed 7's pick dropped 0.1 % of seed 9's).
-        picks = [chosen] if current == chosen else [chosen, current]
-        hold_job = SweepJob(
-            population,
-            base,
-            tuple(candidates[i] for i in picks),
-            args.episodes,
-            args.holdout_seed,
-            exact=args.exact,
-        )
-        sys.stderr.write(
-            f"tune: holdout, {len(picks)} candidates x {args.episodes} takers of seed "
-            f"{args.holdout_seed}\n"
-        )
-        hold_metrics, hold_results = sweep(hold_job)
-        hold_failures = write_failures(
-            out_dir / "holdout", population, args.holdout_seed, hold_metrics, base, hold_results
-        )
-        holdout = Holdout(args.holdout_seed, hold_metrics, picks, hold_failures)
-    header = (
-        f"Recommended by handover tune: {recommended.thresholds.label()}\n"
-        f"({args.episodes} takers of population {population.name!r}, seed {args.seed}; "
-        "see report.md). Load with: handover demo --config THIS_FILE"
-    )
-    if holdout is not None:
-        header += "\n" + holdout_summary(holdout)
-    (out_dir / "controller.toml").write_text(
-        config_toml(recommended.thresholds.apply(base), header)
-    )
-    failures = write_failures(out_dir, population, args.seed, metrics, base, results)
-    plot_pareto(metrics, front, chosen, out_dir / "pareto.png", current)
-    (out_dir / "report.md").write_text(
-        report_markdown(metrics, chosen, front, population, args.seed, failures, current, holdout)
-    )
-    payload: dict[str, object] = {
-        "candidates": [m.as_json() for m in metrics],
-        "recommended": recommended.as_json(),
-        "current": metrics[current].as_json(),
-        "episodes": args.episodes,
-    }
-    if holdout is not None:
-        payload["holdout"] = holdout.as_json()
+    result = run_tuning(request)
     if args.json:
-        sys.stdout.write(json.dumps(payload) + "\n")
+        sys.stdout.write(json.dumps(result.as_json()) + "\n")
     else:
-        for name, i in (("recommended", chosen), ("current", current)):
-            r = metrics[i]
-            sys.stderr.write(
-                f"{name} c{i:02d}: {r.thresholds.label()}\n"
-                f"  drop {r.drop_rate:.2%}  false release {r.false_release_rate:.2%}  "
-                f"kept {r.kept_rate:.2%}  latency p50 {_ms(r.latency_p50_s)} "
-                f"p95 {_ms(r.latency_p95_s)}  tug p50 {_ms(r.tug_p50_s)}\n"
-            )
-        if holdout is not None:
-            sys.stderr.write(holdout_summary(holdout) + "\n")
-        sys.stderr.write(
-            f"  {out_dir}/controller.toml, report.md, pareto.png, "
-            f"{sum(failures.values())} failing episodes in failures/\n"
-        )
+        _print_summary(result)
     return 0
+
+
+def _print_summary(result: TuningResult) -> None:
+    """The recommendation and the configuration run now, and where the files are (stderr)."""
+    from handover.tune.report import holdout_summary
+
+    for name, i in (("recommended", result.chosen), ("current", result.current)):
+        r = result.metrics[i]
+        sys.stderr.write(
+            f"{name} c{i:02d}: {r.thresholds.label()}\n"
+            f"  drop {r.drop_rate:.2%}  false release {r.false_release_rate:.2%}  "
+            f"kept {r.kept_rate:.2%}  latency p50 {_ms(r.latency_p50_s)} "
+            f"p95 {_ms(r.latency_p95_s)}  tug p50 {_ms(r.tug_p50_s)}\n"
+        )
+    if result.holdout is not None:
+        sys.stderr.write(holdout_summary(result.holdout) + "\n")
+    sys.stderr.write(
+        f"  {result.request.out_dir}/controller.toml, report.md, pareto.png, "
+        f"{sum(result.failures.values())} failing episodes in failures/\n"
+    )
 
 
 def _ms(value_s: float | None) -> str:

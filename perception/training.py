@@ -339,8 +339,9 @@ def split_recordings_by_subject(
     }
 
 
-def split_sizes(n_subjects: int) -> tuple[int, int]:
-    """Test and validation subjects for a folder of ``n_subjects`` (about a fifth each, 1-4)."""
+def held_out_subject_counts(n_subjects: int) -> tuple[int, int]:
+    """Test and validation subjects that training on a folder of recordings of ``n_subjects``
+    holds out (about a fifth each, 1-4)."""
     if n_subjects < 3:
         raise ParameterError("subjects", n_subjects, "need recordings of at least 3 subjects")
     k = min(4, max(1, n_subjects // 5))

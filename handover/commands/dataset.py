@@ -59,8 +59,9 @@ def _check_args(args: argparse.Namespace) -> None:
         raise UserError(f"--out {args.out}: exists and is not a folder")
 
 
-def split_sizes(n_subjects: int) -> tuple[int, int]:
-    """Test and validation subjects for a dataset of ``n_subjects`` (4 and 4 from 12 on)."""
+def manifest_split_sizes(n_subjects: int) -> tuple[int, int]:
+    """Test and validation subjects that a generated dataset of ``n_subjects`` assigns in its
+    manifest (4 and 4 from 12 on)."""
     test = 4 if n_subjects >= 12 else max(1, n_subjects // 4)
     val = test if n_subjects - 2 * test >= 1 else 0
     return test, val
@@ -77,7 +78,7 @@ def _generate(args: argparse.Namespace) -> tuple[list[Any], dict[str, Any]]:
         recordings.extend(subject_recordings(args.seed, i, args.minutes))
     sys.stderr.write("\n")
     subjects = [subject_for(args.seed, i) for i in range(args.subjects)]
-    test, val = split_sizes(args.subjects)
+    test, val = manifest_split_sizes(args.subjects)
     splits = assign_subjects(range(args.subjects), args.seed, test, val)
     manifest = write_dataset_dir(
         args.out, recordings, subjects, splits, args.seed, args.minutes, args.format

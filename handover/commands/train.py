@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from perception.training import (
         DataConfig,
         TrainingConfig,
-        split_sizes,
+        held_out_subject_counts,
         subject_keys,
         train_on_generated,
         train_on_recordings,
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
         recordings = load_dataset_dir(args.data)
         progress(f"{len(recordings)} recordings from {args.data}")
         source = {"data": str(args.data), "files": [r.name for r in recordings]}
-        test_subjects, val_subjects = split_sizes(len(set(subject_keys(recordings))))
+        test_subjects, val_subjects = held_out_subject_counts(len(set(subject_keys(recordings))))
         model = train_on_recordings(
             recordings, config, test_subjects, val_subjects, source, progress
         )

@@ -27,7 +27,7 @@ from perception.features.projection import Projection, fit_ica, fit_pca
 from perception.gestures import LABELS
 from perception.models.classic import ClassicBudget, Selected, select_svm, select_tree
 from perception.models.cnn import CnnConfig, SearchBudget, SearchResult, search_cnn
-from perception.models.training import TrainBudget
+from perception.models.comparison_training import TrainBudget
 
 FEATURE_SETS: tuple[str, ...] = ("manual", "pca", "ica", "ae60", "ae100")
 ALGORITHMS: tuple[str, ...] = ("tree", "svm")

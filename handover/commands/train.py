@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
 
     from handover.errors import UserError
     from perception.dataset import load_dataset_dir
-    from perception.training import (
+    from perception.models.detector_training import (
         DataConfig,
         TrainingConfig,
         held_out_subject_counts,

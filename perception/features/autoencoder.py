@@ -17,7 +17,13 @@ from numpy.typing import NDArray
 from torch import nn
 
 from perception.errors import ParameterError
-from perception.models.training import Progress, TrainBudget, evaluate, fit, seed_torch
+from perception.models.comparison_training import (
+    Progress,
+    TrainBudget,
+    evaluate_comparison_model,
+    fit_comparison_model,
+    seed_torch,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,7 +106,7 @@ class BottleneckFeatures:
     def reconstruct(self, windows_sensor_n: NDArray[np.floating]) -> NDArray[np.float64]:
         """Return the (N, T, 3) reconstructions in N, sensor frame."""
         z = self._normalise(windows_sensor_n)
-        _, out = evaluate(self.model, z, z, nn.functional.mse_loss, 512)
+        _, out = evaluate_comparison_model(self.model, z, z, nn.functional.mse_loss, 512)
         return out.double().numpy().transpose(0, 2, 1) * self.std_n + self.mean_n
 
 
@@ -133,7 +139,7 @@ def train_autoencoder(
     features = BottleneckFeatures(config, model, mean, std, float("nan"), 0, 0)
     z_train = features._normalise(x_train)
     z_val = features._normalise(x_val)
-    record = fit(
+    record = fit_comparison_model(
         model,
         (z_train, z_train),
         (z_val, z_val),

@@ -20,13 +20,13 @@ from torch.nn import functional
 
 from perception.errors import ParameterError
 from perception.gestures import LABELS
-from perception.models.training import (
+from perception.models.comparison_training import (
     Augment,
     Progress,
     TrainBudget,
     TrainRecord,
     accuracy_of_logits,
-    fit,
+    fit_comparison_model,
     seed_torch,
 )
 
@@ -245,7 +245,7 @@ def train_cnn(
     std = x_train.reshape(-1, x_train.shape[2]).std(axis=0) + 1e-6
     seed_torch(rng)
     model = GestureCnn(config, mean, std)
-    record = fit(
+    record = fit_comparison_model(
         model,
         _tensors(x_train, y_train),
         _tensors(x_val, y_val),
@@ -282,7 +282,7 @@ def search_cnn(
     for i, config in enumerate(budget.candidates):
         seed_torch(rng)
         model = GestureCnn(config, mean, std)
-        record = fit(
+        record = fit_comparison_model(
             model, train, val, nn.functional.cross_entropy, config.learning_rate,
             budget.round_one, rng, score_fn=accuracy_of_logits, keep="score", augment=augment,
         )  # fmt: skip
@@ -297,7 +297,7 @@ def search_cnn(
     round_two: list[tuple[CnnConfig, float]] = []
     for _, _, model in survivors[: budget.n_round_two]:
         config = model.config
-        record = fit(
+        record = fit_comparison_model(
             model, train, val, nn.functional.cross_entropy, config.learning_rate / 10.0,
             budget.round_two, rng, score_fn=accuracy_of_logits, keep="loss", augment=augment,
         )  # fmt: skip

@@ -18,8 +18,8 @@ from perception.gestures import LABELS
 from perception.io import write_csv
 from perception.models.classic import ClassicBudget
 from perception.models.cnn import CnnConfig, SearchBudget
+from perception.models.comparison_training import TrainBudget
 from perception.models.model_file import load_model
-from perception.models.training import TrainBudget
 
 torch.set_num_threads(1)
 

@@ -20,9 +20,14 @@ from perception.models.detector_model import (
     default_model_path,
     load_default_detector_model,
 )
+from perception.models.detector_training import (
+    TrainingConfig,
+    Windows,
+    fit_detector,
+    streaming_windows,
+)
 from perception.models.torch_state_file import read_state_file
 from perception.recording import Recording, events_from_labels
-from perception.training import TrainingConfig, Windows, fit, streaming_windows
 
 torch.set_num_threads(1)
 
@@ -63,15 +68,17 @@ def test_streaming_windows_are_labelled_by_their_last_sample() -> None:
 
 def test_training_is_deterministic_for_a_seed() -> None:
     train, val = tiny_windows(1), tiny_windows(2)
-    a = fit(train, val, TINY)
-    b = fit(train, val, TINY)
+    a = fit_detector(train, val, TINY)
+    b = fit_detector(train, val, TINY)
     for (name, ta), tb in zip(a.net.state_dict().items(), b.net.state_dict().values(), strict=True):
         assert torch.equal(ta, tb), name
     assert a.header.accuracy["validation"] == b.header.accuracy["validation"]
 
 
 def test_a_saved_and_reloaded_model_predicts_identically(tmp_path: Path) -> None:
-    model = fit(tiny_windows(3), tiny_windows(4), TINY, training_info={"data": "test blocks"})
+    model = fit_detector(
+        tiny_windows(3), tiny_windows(4), TINY, training_info={"data": "test blocks"}
+    )
     path = tmp_path / "m.pt"
     model.save(path)
     again = DetectorModel.load(path)

@@ -10,7 +10,7 @@ from perception.features.autoencoder import (
     reconstruction_r2,
     train_autoencoder,
 )
-from perception.models.training import TrainBudget
+from perception.models.comparison_training import TrainBudget
 
 torch.set_num_threads(1)
 

@@ -14,7 +14,7 @@ from perception.models.cnn import (
     search_cnn,
     train_cnn,
 )
-from perception.models.training import TrainBudget
+from perception.models.comparison_training import TrainBudget
 
 torch.set_num_threads(1)
 

@@ -1,4 +1,8 @@
-"""Mini-batch Adam training with validation checkpointing, shared by the CNN and autoencoders.
+"""Training the paper's comparison models: mini-batch Adam with validation checkpointing.
+
+Shared by the gesture CNN (:mod:`perception.models.cnn`) and the autoencoder features
+(:mod:`perception.features.autoencoder`) that ``handover compare`` sets against each other;
+the streaming detector's network trains in :mod:`perception.models.detector_training`.
 
 Deterministic: the batch order and torch's own random state (initial weights, dropout) come
 from the ``numpy.random.Generator`` passed in. The model ends up holding the weights of the
@@ -59,7 +63,7 @@ def seed_torch(rng: np.random.Generator) -> None:
     torch.manual_seed(int(rng.integers(0, 2**62)))
 
 
-def evaluate(
+def evaluate_comparison_model(
     model: nn.Module, x: torch.Tensor, y: torch.Tensor, loss_fn: LossFn, batch_size: int
 ) -> tuple[float, torch.Tensor]:
     """Return (mean loss, stacked outputs) of ``model`` in eval mode on (x, y)."""
@@ -72,7 +76,7 @@ def evaluate(
     return float(loss_fn(out, y)), out
 
 
-def fit(
+def fit_comparison_model(
     model: nn.Module,
     train: tuple[torch.Tensor, torch.Tensor],
     val: tuple[torch.Tensor, torch.Tensor],
@@ -113,7 +117,9 @@ def fit(
             loss.backward()
             optimiser.step()
             total += float(loss.detach()) * idx.shape[0]
-        val_loss, out = evaluate(model, x_val, y_val, loss_fn, 4 * budget.batch_size)
+        val_loss, out = evaluate_comparison_model(
+            model, x_val, y_val, loss_fn, 4 * budget.batch_size
+        )
         score = score_fn(out, y_val) if score_fn is not None else float("nan")
         record.train_loss.append(total / n)
         record.val_loss.append(val_loss)

@@ -10,7 +10,8 @@ An equal number of windows per label is drawn (without replacement where possibl
 Training is deterministic: one explicit seed drives the window draws, the augmentation (a
 random constant force offset per window, as a compensation residual leaves one), the weight
 initialisation and the batch order; torch runs on one thread. The kept weights are those of
-the epoch with the lowest validation loss.
+the epoch with the lowest validation loss. (The paper's comparison models train in
+:mod:`perception.models.comparison_training`.)
 """
 
 from __future__ import annotations
@@ -163,7 +164,9 @@ def streaming_windows(
     return Windows(np.asarray(xs, dtype=np.float32), np.asarray(ys, dtype=np.int64))
 
 
-def evaluate(model: DetectorModel, windows: Windows, batch: int = 1024) -> dict[str, object]:
+def evaluate_detector(
+    model: DetectorModel, windows: Windows, batch: int = 1024
+) -> dict[str, object]:
     """Return window accuracy, per-label recall and the confusion matrix (rows: true label)."""
     pred = np.concatenate(
         [
@@ -193,7 +196,7 @@ def _loss(model: DetectorModel, windows: Windows, batch: int = 1024) -> float:
     return total / max(len(windows), 1)
 
 
-def fit(
+def fit_detector(
     train: Windows,
     val: Windows,
     config: TrainingConfig,
@@ -252,7 +255,7 @@ def fit(
     assert best_state is not None
     net.load_state_dict(best_state)
     net.eval()
-    val_eval = evaluate(model, val)
+    val_eval = evaluate_detector(model, val)
     info = dict(training_info or {})
     info.update({"config": _config_dict(config), "best_epoch": best_epoch})
     final = replace(header, training=info, accuracy={"validation": val_eval["accuracy"]})
@@ -285,7 +288,7 @@ def _config_dict(config: TrainingConfig) -> dict[str, object]:
 
 def with_accuracy(model: DetectorModel, test: Windows, name: str = "test") -> DetectorModel:
     """Return ``model`` with ``test``'s evaluation recorded in its header under ``name``."""
-    result = evaluate(model, test)
+    result = evaluate_detector(model, test)
     accuracy = dict(model.header.accuracy)
     accuracy[name] = result["accuracy"]
     accuracy[f"{name}_recall"] = result["recall"]
@@ -387,7 +390,7 @@ def train_on_recordings(
     what = "force [N]" if config.input_channels == 3 else "force [N] and torque [Nm]"
     info["input"] = f"{what}, sensor frame, minus the no-contact baseline (tau 2 s)"
     info["torch"] = torch.__version__
-    model = fit(train, val, config, progress, info)
+    model = fit_detector(train, val, config, progress, info)
     model = with_accuracy(model, test)
     progress(f"test accuracy on held-out subjects: {model.header.accuracy['test']:.3f}")
     return model

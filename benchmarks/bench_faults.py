@@ -15,34 +15,12 @@ from __future__ import annotations
 import argparse
 import collections
 import itertools
-import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
 from handover.episode import EpisodeOptions, load_controller_config, run_episode
-from handover.world.scenario import load_scenario
-
-SCENARIO = """name = "grab_only_{kind}"
-seed = {seed}
-time_limit_s = 14.0
-expect = "kept"
-[payload]
-mass_kg = {mass}
-com_m = [0.0, 0.0, 0.06]
-[handover]
-position_m = [0.45, -0.35, 0.35]
-[[taker.actions]]
-at_s = 1.0
-gesture = "grab"
-force_n = 8.0
-duration_s = 4.0
-[[faults]]
-phase = "{phase}"
-at_s = {at_s}
-kind = "{kind}"
-duration_s = {duration_s}
-magnitude = {magnitude}
-"""
+from handover.world.scenario import FaultSpec, grab_only_scenario
 
 #: (kind, magnitudes [N], durations [s]) during the grab (present, 1.6 s), two masses, seed 5.
 DURING = [
@@ -57,11 +35,11 @@ DURING = [
 WHEN = [("present", 0.3), ("present", 1.6), ("present", 2.5), ("transport", 1.0)]
 
 
-#: The fields of one case, as the scenario template names them.
+#: The fields of one case.
 FIELDS = ("kind", "magnitude", "duration_s", "mass", "phase", "at_s", "seed")
 
 
-def cases() -> list[dict[str, object]]:
+def cases() -> list[dict[str, Any]]:
     rows: list[tuple[object, ...]] = []
     for kind, magnitudes, durations in DURING:
         for magnitude, duration, mass in itertools.product(magnitudes, durations, (0.3, 1.5)):
@@ -74,12 +52,18 @@ def cases() -> list[dict[str, object]]:
     return [dict(zip(FIELDS, row, strict=True)) for row in rows]
 
 
-def run_case(case: dict[str, object], config_path: str | None, tmp: str) -> tuple[dict, str, bool]:
-    path = Path(tmp) / ("case-" + "-".join(str(v) for v in case.values()) + ".toml")
-    path.write_text(SCENARIO.format(**case))
+def run_case(case: dict[str, Any], config_path: str | None) -> tuple[dict, str, bool]:
+    fault = FaultSpec(
+        at_s=case["at_s"],
+        kind=case["kind"],
+        phase=case["phase"],
+        duration_s=case["duration_s"],
+        magnitude=case["magnitude"],
+    )
+    scenario = grab_only_scenario(fault, case["mass"], case["seed"])
     config = load_controller_config(Path(config_path) if config_path else None)
     options = EpisodeOptions(controller=config, write=False, progress=False)
-    summary = run_episode(load_scenario(str(path)), options)
+    summary = run_episode(scenario, options)
     opened = any(s["state"] == "releasing" for s in summary["states"])
     return case, summary["outcome"], opened
 
@@ -93,8 +77,8 @@ def main() -> None:
     per_kind: collections.Counter[str] = collections.Counter()
     opened_kind: collections.Counter[str] = collections.Counter()
     outcomes: collections.Counter[str] = collections.Counter()
-    with tempfile.TemporaryDirectory() as tmp, ProcessPoolExecutor(args.workers) as pool:
-        jobs = [pool.submit(run_case, c, args.config, tmp) for c in todo]
+    with ProcessPoolExecutor(args.workers) as pool:
+        jobs = [pool.submit(run_case, c, args.config) for c in todo]
         for done, job in enumerate(jobs, 1):
             case, outcome, opened = job.result()
             per_kind[str(case["kind"])] += 1

@@ -268,3 +268,29 @@ def shipped_scenarios() -> list[str]:
 def with_seed(scenario: Scenario, seed: int | None) -> Scenario:
     """The scenario with another seed (``--seed``), or itself."""
     return scenario if seed is None else replace(scenario, seed=seed)
+
+
+def grab_only_scenario(
+    fault: FaultSpec, mass_kg: float, seed: int, time_limit_s: float = 14.0
+) -> Scenario:
+    """A person who grabs the presented object and never takes it, while the wrist sensor
+    shows ``fault``: whatever the sensor does, the gripper must stay closed (``kept``).
+
+    The grab squeezes 8 N per side for 4 s from 1 s into ``present``, at the handover pose
+    (0.45, -0.35, 0.35) m (base frame), on an object of ``mass_kg`` [kg] whose centre of mass
+    is 6 cm along the flange's z. Named ``grab_only_<fault kind>``; checked like a file.
+    """
+    scenario = Scenario(
+        name=f"grab_only_{fault.kind}",
+        seed=seed,
+        time_limit_s=time_limit_s,
+        expect="kept",
+        payload=PayloadSpec(mass_kg=mass_kg, com_m=(0.0, 0.0, 0.06)),
+        handover=HandoverSpec(position_m=(0.45, -0.35, 0.35)),
+        taker=TakerSpec(
+            actions=(TakerAction(at_s=1.0, gesture="grab", force_n=8.0, duration_s=4.0),)
+        ),
+        faults=(fault,),
+    )
+    check_timeline(scenario)
+    return scenario

@@ -10,7 +10,12 @@ import pytest
 from behaviors.config import ControllerConfig, Timeouts
 from handover.cli import main
 from handover.episode import EpisodeOptions, run_episode
-from handover.world.scenario import load_scenario, shipped_scenarios
+from handover.world.scenario import (
+    FaultSpec,
+    grab_only_scenario,
+    load_scenario,
+    shipped_scenarios,
+)
 
 
 def _run(name: str) -> dict:
@@ -109,28 +114,6 @@ def test_a_hand_that_never_lets_go_of_the_moving_arm_ends_in_a_safe_hold(tmp_pat
     assert summary["outcome"] == "kept" and summary["t_released"] is None
 
 
-_GRAB_NO_TAKE = """name = "grab_no_take_{kind}"
-seed = 5
-time_limit_s = 9.0
-expect = "kept"
-[payload]
-mass_kg = {mass}
-com_m = [0.0, 0.0, 0.06]
-[handover]
-position_m = [0.45, -0.35, 0.35]
-[[taker.actions]]
-at_s = 1.0
-gesture = "grab"
-force_n = 8.0
-duration_s = 4.0
-[[faults]]
-at_s = 1.6
-kind = "{kind}"
-duration_s = {duration}
-magnitude = {magnitude}
-"""
-
-
 @pytest.mark.parametrize(
     ("kind", "magnitude", "duration", "mass"),
     [
@@ -141,16 +124,15 @@ magnitude = {magnitude}
     ],
 )
 def test_a_sensor_step_while_the_person_only_grabs_never_opens_the_gripper(
-    tmp_path: Path, kind: str, magnitude: float, duration: float, mass: float
+    kind: str, magnitude: float, duration: float, mass: float
 ) -> None:
-    """The person grabs and never takes the load; the sensor steps meanwhile. The bias jumps
-    and the spike opened the gripper (dropped) before the release gate discounted sensor
-    steps; the short dropout, too short for the frozen-reading rule, is a step there too."""
-    path = tmp_path / "scenario.toml"
-    path.write_text(
-        _GRAB_NO_TAKE.format(kind=kind, magnitude=magnitude, duration=duration, mass=mass)
-    )
-    summary = run_episode(load_scenario(str(path)), EpisodeOptions(write=False, progress=False))
+    """The person grabs and never takes the load; the sensor steps meanwhile. A bias jump or
+    a spike would read as a lift or a pull, and open the gripper, if the release gate did not
+    discount sensor steps; the short dropout, too short for the frozen-reading rule, is such
+    a step too."""
+    fault = FaultSpec(at_s=1.6, kind=kind, duration_s=duration, magnitude=magnitude)
+    scenario = grab_only_scenario(fault, mass, seed=5, time_limit_s=9.0)
+    summary = run_episode(scenario, EpisodeOptions(write=False, progress=False))
     assert summary["faults_injected"], "the fault was never injected"
     assert "releasing" not in [s["state"] for s in summary["states"]]
     assert summary["outcome"] == "kept"

@@ -86,10 +86,9 @@ class GateThresholds:
     wobble drifts at a fraction of that. So a lift of ``fast_lift_n`` (below ``min_lift_n``)
     also counts when it rose by at least ``fast_rise_n`` over the last ``fast_window_s`` of
     the gate's readings (same share and push rules). ``fast_window_s = 0`` switches it off.
-    The rate is 15.5 N/s (0.62 N in 40 ms): at 10 N/s (sessions 8-11) the wobble of a 13-15 N
-    grip passed for a take in 3 of 2,000 takers of seed 8 (docs/tuning.md, "Session 12");
-    the 40 ms window (50 ms in session 12) lags a take less for the same margin over what
-    grips do before any take (docs/tuning.md, "Session 13").
+    The rate is 15.5 N/s (0.62 N in 40 ms): at 10 N/s the wobble of a 13-15 N grip passes for
+    a take in 3 of 2,000 takers of seed 8, and a 40 ms window lags a take less than a 50 ms
+    one for the same margin over what grips do before any take (docs/tuning.md).
     """
 
     min_load_share: float = 0.1  # [1] share of the payload's weight the person carries

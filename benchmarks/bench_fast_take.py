@@ -16,7 +16,7 @@ both for a grid of windows and rates:
   (:class:`behaviors.gate_trackers.LiftRise`: on entering ``engaged`` and until the grab's
   onset has settled).
 - **latency**: the shipped scenarios that expect ``released``, each run as a full episode
-  with that window and rate: their release latency median (issue 8: <= 200 ms) and the
+  with that window and rate: their release latency median (the target: <= 200 ms) and the
   slowest.
 
     .venv/bin/python benchmarks/bench_fast_take.py [--seeds 7 8] [--takers N] [--workers K]

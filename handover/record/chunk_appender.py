@@ -1,7 +1,7 @@
 """Appending the episode log's 500 Hz messages straight into the MCAP writer's open chunk.
 
 ``Writer.add_message`` costs about 9 us a message (a record object, a field-by-field record
-builder, two seeks); the four 500 Hz topics made it the recorder's largest cost.
+builder, two seeks): for the four 500 Hz topics, the recorder's largest cost.
 :class:`ChunkAppender` writes the same bytes with one ``struct`` pack and keeps the same chunk
 index and statistics, so the file is byte-identical (a test compares the two).
 """

@@ -4,7 +4,8 @@
 from a faulty sensor) becomes ``null`` (JSON has no NaN, and Foxglove rejects the
 non-standard token), and a value json cannot write itself (an array, an enum, a dataclass)
 is turned into one it can, so a log never fails the loop over a type. :func:`hot_messages`
-writes the four per-cycle topics from %-templates, about twice as fast, with the same bytes.
+writes the four per-cycle topics from %-templates when every number of the cycle is finite:
+faster, and each number reads back as the same double.
 """
 
 from __future__ import annotations

@@ -49,7 +49,7 @@ class TrainingConfig:
     sample_rate_hz: float = 500.0
     hop_s: float = 0.02
     input_channels: int = 3  # 3: force only; 6: force and torque
-    train_per_class: int = 16000  # 4000 until session 9 (24 subjects)
+    train_per_class: int = 16000  # windows per label, drawn from DataConfig's 192 subjects
     eval_per_class: int = 600
     early_s: float = 0.3
     early_weight: float = 4.0
@@ -301,8 +301,8 @@ def with_accuracy(model: DetectorModel, test: Windows, name: str = "test") -> De
 class DataConfig:
     """The default training data: simulated subjects, split by subject.
 
-    192 subjects since session 9 (24 before): on subjects neither model trained on, the
-    larger crowd names slips sooner and half as many taps, touches and slips a grab
+    192 subjects: on subjects neither model trained on, a model trained on 192 names slips
+    sooner than one trained on 24 and names half as many taps, touches and slips a grab
     (docs/detector.md). Subject ``i`` is the same person whatever the count.
     """
 

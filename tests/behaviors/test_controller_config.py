@@ -35,7 +35,7 @@ def test_the_committed_toml_sets_every_field_to_its_documented_default() -> None
                 assert f"\n{f.name} = " in text, f"{section.name}.{f.name} missing from the TOML"
 
 
-def test_the_issue_defaults() -> None:
+def test_timing_cue_bump_and_sensor_limit_defaults() -> None:
     cfg = ControllerConfig()
     assert cfg.gestures.grace_s == 0.2
     assert cfg.timeouts.present_s == 20.0

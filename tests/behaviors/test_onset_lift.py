@@ -21,10 +21,10 @@ from perception.gestures import Gesture, GestureEvent
 
 LIGHT_KG = 0.106  # the object of the dropped episode
 CAP_N = GateThresholds().onset_lift_cap_n
-#: The gate of the dropped episode (the shipped one then): a share of 0.25 and a lift of 1 N
-#: open it, so the light object's onset reading alone would have. Today's shipped gate needs
-#: 2 N of lift, more than this object weighs: these tests are about the onset's discount,
-#: from the first reading (the window's tests give their own). The carry limit
+#: A gate that a share of 0.25 and a lift of 1 N open, so that the light object's onset
+#: reading alone would open it without the discount (the shipped gate needs 2 N of lift, more
+#: than this object weighs): these tests are about the onset's discount, from the first
+#: reading (the window's tests give their own). The carry limit
 #: (``max_carry_per_weight``, which credits at most 1.2 x this object's 1.04 N) is off: the
 #: readings here lift it by up to 1.8 N, and the discount is what they test.
 LIGHT_GATE = replace(

@@ -88,7 +88,7 @@ RATIO = GateThresholds(
 )
 def test_push_may_be_a_share_of_the_lift(lift: float, push: float, ok: bool) -> None:
     assert gate_condition(True, 1.0, lift, -push, RATIO) is ok
-    alone = replace(RATIO, max_push_per_lift=0.0)  # max_push_n alone, as before session 10
+    alone = replace(RATIO, max_push_per_lift=0.0)  # max_push_n alone, no share of the lift
     assert gate_condition(True, 1.0, lift, -push, alone) is (push < 1.0 and lift >= 2.0)
 
 

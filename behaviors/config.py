@@ -5,8 +5,9 @@ bumps, the come-closer cue, safety limits, the re-zero at the handover pose, spe
 person), gathered in :class:`ControllerConfig`. ``sim_configs/controller.toml`` holds the same
 fields with their units; command code loads it with
 ``handover.config.load_dataclass(ControllerConfig, path)`` (behaviors/ does not import
-handover/). Every ``__post_init__`` checks its ranges and raises :class:`ParameterError`
-(a ``ValueError`` naming the field and the value).
+handover/). Every ``__post_init__`` checks its ranges and raises
+:class:`perception.errors.ParameterError` (a ``ValueError`` naming the field and the value;
+behaviors/ sits on perception/ and shares its parameter error rather than define another).
 """
 
 from __future__ import annotations
@@ -14,18 +15,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from perception.errors import ParameterError
+
 #: Horizontal direction in the base frame (x, y); need not be normalised.
 DirectionXY = tuple[float, float]
-
-
-class ParameterError(ValueError):
-    """A controller parameter is out of range: names the field and the value."""
-
-    def __init__(self, field: str, value: object, reason: str) -> None:
-        self.field = field
-        self.value = value
-        self.reason = reason
-        super().__init__(f"{field} = {value!r}: {reason}")
 
 
 def _positive(obj: object, *names: str) -> None:
@@ -93,10 +86,9 @@ class GateThresholds:
     wobble drifts at a fraction of that. So a lift of ``fast_lift_n`` (below ``min_lift_n``)
     also counts when it rose by at least ``fast_rise_n`` over the last ``fast_window_s`` of
     the gate's readings (same share and push rules). ``fast_window_s = 0`` switches it off.
-    The rate is 15.5 N/s (0.62 N in 40 ms): at 10 N/s (sessions 8-11) the wobble of a 13-15 N
-    grip passed for a take in 3 of 2,000 takers of seed 8 (docs/tuning.md, "Session 12");
-    the 40 ms window (50 ms in session 12) lags a take less for the same margin over what
-    grips do before any take (docs/tuning.md, "Session 13").
+    The rate is 15.5 N/s (0.62 N in 40 ms): at 10 N/s the wobble of a 13-15 N grip passes for
+    a take in 3 of 2,000 takers of seed 8, and a 40 ms window lags a take less than a 50 ms
+    one for the same margin over what grips do before any take (docs/tuning.md).
     """
 
     min_load_share: float = 0.1  # [1] share of the payload's weight the person carries

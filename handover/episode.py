@@ -44,9 +44,10 @@ from handover.world.scenario import FaultSpec, Scenario
 from handover.world.sim_params import load_sim_params
 from perception.detector import GestureDetector
 from robot.backend import Backend
+from robot.ik import solve_ik
 from robot.model import ROBOTIQ_2F85, InertialParams, UR5eModel
-from robot.motion import MotionLimits, solve_ik
 from robot.sim.backend import SimUR5e
+from robot.trajectory import MotionLimits
 
 #: Where the object is picked and the arm retreats to: flange position, base frame [m].
 HOME_POSITION_M = (0.35, 0.2, 0.25)
@@ -360,7 +361,7 @@ def build_loop(
 def finish_outputs(out_dir: Path, summary: dict[str, Any]) -> None:
     """Write ``summary.json`` and the timeline PNG beside the episode's MCAP."""
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    from handover.record.mcap_log import read_episode
+    from handover.record.reader import read_episode
     from handover.record.timeline import plot_timeline
 
     plot_timeline(read_episode(out_dir / "episode.mcap"), out_dir / "timeline.png")
@@ -517,6 +518,6 @@ def open_recorder(out_dir: Path | None, start_method: str | None = None) -> Any:
     ``start_method``: how its writer process starts (see ``EpisodeRecorder``)."""
     if out_dir is None:
         return None
-    from handover.record.mcap_log import EpisodeRecorder
+    from handover.record.writer import EpisodeRecorder
 
     return EpisodeRecorder(out_dir / "episode.mcap", start_method=start_method)

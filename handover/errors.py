@@ -1,9 +1,10 @@
 """The project's exception tree as the application sees it.
 
-``HandoverError`` is the root for everything raised in ``handover/`` and ``behaviors/``.
-The leaf layers (``robot/``, ``perception/``) may not import anything above them, so they
-carry their own roots (``RobotError``, ``PerceptionError``); :data:`USER_ERRORS` is the
-tuple the CLI catches to print one line and exit 2 instead of a traceback.
+``HandoverError`` is the root for everything raised in ``handover/``. The layers below may
+not import anything above them, so the leaf layers carry their own roots (``RobotError``,
+``PerceptionError``) and ``behaviors/`` raises perception's ``ParameterError`` for its
+configuration; :data:`USER_ERRORS` is the tuple the CLI catches to print one line and exit 2
+instead of a traceback.
 """
 
 from __future__ import annotations
@@ -31,8 +32,16 @@ class ConfigError(UserError, ValueError):
         super().__init__(f"{where}{field}: {reason}")
 
 
-class SafetyFault(HandoverError):
-    """The controller stopped because a safety rule fired (never opens the gripper)."""
+class RecorderClosedError(HandoverError):
+    """An episode recorder was written to after it was closed."""
+
+
+class WriterProcessError(HandoverError):
+    """The episode log's writing process failed (its own error message follows)."""
+
+
+class EpisodeFileError(UserError):
+    """A file given as an episode log is missing or is not one."""
 
 
 USER_ERRORS: tuple[type[BaseException], ...] = (UserError, RobotUserError, PerceptionUserError)

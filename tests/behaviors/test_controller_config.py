@@ -13,7 +13,6 @@ from behaviors.config import (
     CueConfig,
     GateThresholds,
     GestureTiming,
-    ParameterError,
     SafetyLimits,
     SpeedLimits,
     Timeouts,
@@ -21,6 +20,7 @@ from behaviors.config import (
 )
 from handover.config import SIM_CONFIGS, from_mapping, load_dataclass
 from handover.errors import ConfigError
+from perception.errors import ParameterError
 
 
 def test_the_committed_toml_sets_every_field_to_its_documented_default() -> None:
@@ -35,7 +35,7 @@ def test_the_committed_toml_sets_every_field_to_its_documented_default() -> None
                 assert f"\n{f.name} = " in text, f"{section.name}.{f.name} missing from the TOML"
 
 
-def test_the_documented_defaults() -> None:
+def test_timing_cue_bump_and_sensor_limit_defaults() -> None:
     cfg = ControllerConfig()
     assert cfg.gestures.grace_s == 0.2
     assert cfg.timeouts.present_s == 20.0

@@ -9,11 +9,9 @@ import numpy as np
 import pytest
 
 from behaviors.config import GateThresholds
+from behaviors.gate_trackers import DwellTracker, LiftRise, StepGuard
 from behaviors.release_gate import (
-    DwellTracker,
     GateInputs,
-    LiftRise,
-    StepGuard,
     away_direction_xy,
     carried_limit_n,
     gate_condition,
@@ -90,7 +88,7 @@ RATIO = GateThresholds(
 )
 def test_push_may_be_a_share_of_the_lift(lift: float, push: float, ok: bool) -> None:
     assert gate_condition(True, 1.0, lift, -push, RATIO) is ok
-    alone = replace(RATIO, max_push_per_lift=0.0)  # max_push_n alone
+    alone = replace(RATIO, max_push_per_lift=0.0)  # max_push_n alone, no share of the lift
     assert gate_condition(True, 1.0, lift, -push, alone) is (push < 1.0 and lift >= 2.0)
 
 

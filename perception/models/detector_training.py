@@ -10,7 +10,8 @@ An equal number of windows per label is drawn (without replacement where possibl
 Training is deterministic: one explicit seed drives the window draws, the augmentation (a
 random constant force offset per window, as a compensation residual leaves one), the weight
 initialisation and the batch order; torch runs on one thread. The kept weights are those of
-the epoch with the lowest validation loss.
+the epoch with the lowest validation loss. (The paper's comparison models train in
+:mod:`perception.models.comparison_training`.)
 """
 
 from __future__ import annotations
@@ -27,11 +28,8 @@ from torch.nn import functional as F
 
 from perception.errors import ParameterError
 from perception.gestures import LABELS
-from perception.models.detector_model import (
-    Architecture,
-    DetectorModel,
-    DetectorModelHeader,
-)
+from perception.models.detector_header import Architecture, DetectorModelHeader
+from perception.models.detector_model import DetectorModel
 from perception.models.detector_net import DetectorNet
 from perception.recording import UNLABELLED, Recording
 
@@ -51,7 +49,7 @@ class TrainingConfig:
     sample_rate_hz: float = 500.0
     hop_s: float = 0.02
     input_channels: int = 3  # 3: force only; 6: force and torque
-    train_per_class: int = 16000  # 4000 until session 9 (24 subjects)
+    train_per_class: int = 16000  # windows per label, drawn from DataConfig's 192 subjects
     eval_per_class: int = 600
     early_s: float = 0.3
     early_weight: float = 4.0
@@ -166,7 +164,9 @@ def streaming_windows(
     return Windows(np.asarray(xs, dtype=np.float32), np.asarray(ys, dtype=np.int64))
 
 
-def evaluate(model: DetectorModel, windows: Windows, batch: int = 1024) -> dict[str, object]:
+def evaluate_detector(
+    model: DetectorModel, windows: Windows, batch: int = 1024
+) -> dict[str, object]:
     """Return window accuracy, per-label recall and the confusion matrix (rows: true label)."""
     pred = np.concatenate(
         [
@@ -196,7 +196,7 @@ def _loss(model: DetectorModel, windows: Windows, batch: int = 1024) -> float:
     return total / max(len(windows), 1)
 
 
-def fit(
+def fit_detector(
     train: Windows,
     val: Windows,
     config: TrainingConfig,
@@ -255,7 +255,7 @@ def fit(
     assert best_state is not None
     net.load_state_dict(best_state)
     net.eval()
-    val_eval = evaluate(model, val)
+    val_eval = evaluate_detector(model, val)
     info = dict(training_info or {})
     info.update({"config": _config_dict(config), "best_epoch": best_epoch})
     final = replace(header, training=info, accuracy={"validation": val_eval["accuracy"]})
@@ -288,7 +288,7 @@ def _config_dict(config: TrainingConfig) -> dict[str, object]:
 
 def with_accuracy(model: DetectorModel, test: Windows, name: str = "test") -> DetectorModel:
     """Return ``model`` with ``test``'s evaluation recorded in its header under ``name``."""
-    result = evaluate(model, test)
+    result = evaluate_detector(model, test)
     accuracy = dict(model.header.accuracy)
     accuracy[name] = result["accuracy"]
     accuracy[f"{name}_recall"] = result["recall"]
@@ -301,8 +301,8 @@ def with_accuracy(model: DetectorModel, test: Windows, name: str = "test") -> De
 class DataConfig:
     """The default training data: simulated subjects, split by subject.
 
-    192 subjects since session 9 (24 before): on subjects neither model trained on, the
-    larger crowd names slips sooner and half as many taps, touches and slips a grab
+    192 subjects: on subjects neither model trained on, a model trained on 192 names slips
+    sooner than one trained on 24 and names half as many taps, touches and slips a grab
     (docs/detector.md). Subject ``i`` is the same person whatever the count.
     """
 
@@ -342,8 +342,9 @@ def split_recordings_by_subject(
     }
 
 
-def split_sizes(n_subjects: int) -> tuple[int, int]:
-    """Test and validation subjects for a folder of ``n_subjects`` (about a fifth each, 1-4)."""
+def held_out_subject_counts(n_subjects: int) -> tuple[int, int]:
+    """Test and validation subjects that training on a folder of recordings of ``n_subjects``
+    holds out (about a fifth each, 1-4)."""
     if n_subjects < 3:
         raise ParameterError("subjects", n_subjects, "need recordings of at least 3 subjects")
     k = min(4, max(1, n_subjects // 5))
@@ -389,7 +390,7 @@ def train_on_recordings(
     what = "force [N]" if config.input_channels == 3 else "force [N] and torque [Nm]"
     info["input"] = f"{what}, sensor frame, minus the no-contact baseline (tau 2 s)"
     info["torch"] = torch.__version__
-    model = fit(train, val, config, progress, info)
+    model = fit_detector(train, val, config, progress, info)
     model = with_accuracy(model, test)
     progress(f"test accuracy on held-out subjects: {model.header.accuracy['test']:.3f}")
     return model

@@ -33,13 +33,14 @@ from behaviors.commands import (
 )
 from behaviors.config import ControllerConfig
 from behaviors.release_gate import GateVerdict
+from behaviors.states import ChartState
 
 
 @dataclass(frozen=True, slots=True)
 class Deadline:
     """Send ``event`` once the loop's clock reaches ``t_s`` [s], if still in ``state``."""
 
-    state: str
+    state: ChartState
     event: str
     t_s: float
 
@@ -134,7 +135,7 @@ class HandoverChart(StateChart):
         self.gripper_closed_cmd = False
         self.motions: list[MotionCommand] = []
         self.load_change: LoadChange | None = None
-        self.rezero_pending = False
+        self._rezero_pending = False
         self.deadline: Deadline | None = None
         self.bumps = 0
         self.cues = 0
@@ -152,12 +153,23 @@ class HandoverChart(StateChart):
         self.send(event, **kwargs)
 
     @property
-    def state_id(self) -> str:
-        """The id of the active leaf state (``present``, ``fault``, ...)."""
+    def state_id(self) -> ChartState:
+        """The active leaf state (``ChartState.PRESENT``, ...; equal to its id)."""
         for state in self.configuration:
             if state.is_atomic:
-                return str(state.id)
-        return "none"
+                return ChartState(state.id)
+        raise RuntimeError("the chart has no active leaf state")
+
+    @property
+    def rezero_pending(self) -> bool:
+        """Entering ``present`` asks for a re-zero of the sensor bias, once nothing touches."""
+        return self._rezero_pending
+
+    def take_rezero(self) -> bool:
+        """Hand the pending re-zero request over (the caller re-zeroes now); True if there was
+        one. The request is cleared: one re-zero per entry into ``present``."""
+        pending, self._rezero_pending = self._rezero_pending, False
+        return pending
 
     def take_commands(self) -> tuple[tuple[MotionCommand, ...], LoadChange | None]:
         """Return and clear the motion commands and load change issued since the last call."""
@@ -218,44 +230,44 @@ class HandoverChart(StateChart):
         self.bumps = 0
         self.motions.append(MoveTo(self.home_position_m, f"retreat: {reason}"))
 
-    def _arm(self, state: str, event: str, duration_s: float) -> None:
+    def _arm(self, state: ChartState, event: str, duration_s: float) -> None:
         self.deadline = Deadline(state, event, self.now_s + duration_s)
 
     # -- state entry actions -------------------------------------------------------------------
 
     def on_enter_acquire(self) -> None:
         self.gripper_closed_cmd = True
-        self._arm("acquire", "acquire_timeout", self.config.timeouts.acquire_s)
+        self._arm(ChartState.ACQUIRE, "acquire_timeout", self.config.timeouts.acquire_s)
 
     def on_enter_present(self, source: State | None = None) -> None:
         # Cues move the pose but do not restart the person's time to grab.
-        if source is None or source.id != "approach":
+        if source is None or source.id != ChartState.APPROACH:
             self._present_deadline_s = self.now_s + self.config.timeouts.present_s
-        self.deadline = Deadline("present", "present_timeout", self._present_deadline_s)
-        self.rezero_pending = True
+        self.deadline = Deadline(ChartState.PRESENT, "present_timeout", self._present_deadline_s)
+        self._rezero_pending = True
 
     def on_enter_approach(self) -> None:
-        self.deadline = Deadline("approach", "present_timeout", self._present_deadline_s)
+        self.deadline = Deadline(ChartState.APPROACH, "present_timeout", self._present_deadline_s)
 
     def on_enter_grab_lapsed(self) -> None:
-        self._arm("grab_lapsed", "grace_elapsed", self.config.gestures.grace_s)
+        self._arm(ChartState.GRAB_LAPSED, "grace_elapsed", self.config.gestures.grace_s)
 
     def on_enter_releasing(self) -> None:
         self.gripper_closed_cmd = False
-        self._arm("releasing", "release_timeout", self.config.timeouts.release_s)
+        self._arm(ChartState.RELEASING, "release_timeout", self.config.timeouts.release_s)
 
     def on_enter_verify(self) -> None:
-        self._arm("verify", "load_remains", self.config.timeouts.verify_s)
+        self._arm(ChartState.VERIFY, "load_remains", self.config.timeouts.verify_s)
 
     def on_enter_transport_paused(self) -> None:
-        self._arm("transport_paused", "pause_timeout", self.config.timeouts.paused_s)
+        self._arm(ChartState.TRANSPORT_PAUSED, "pause_timeout", self.config.timeouts.paused_s)
 
     def on_enter_retreat_paused(self) -> None:
-        self._arm("retreat_paused", "pause_timeout", self.config.timeouts.paused_s)
+        self._arm(ChartState.RETREAT_PAUSED, "pause_timeout", self.config.timeouts.paused_s)
 
     def on_enter_regrasp(self) -> None:
         self.gripper_closed_cmd = True
-        self._arm("regrasp", "regrasp_timeout", self.config.timeouts.regrasp_s)
+        self._arm(ChartState.REGRASP, "regrasp_timeout", self.config.timeouts.regrasp_s)
 
     def on_enter_done(self) -> None:
         self.outcome = "released" if self.object_released else "kept"

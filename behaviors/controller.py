@@ -16,6 +16,7 @@ ends in the fault state: the gripper is never opened on a fault.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -37,10 +38,10 @@ from behaviors.release_gate import (
     pull_force_n,
 )
 from behaviors.safety import SafetyMonitor
+from behaviors.states import MOVING, PAUSED, ChartState
 from perception.gestures import Gesture, GestureEvent
 
 _ONSET_EVENTS = {Gesture.GRAB: "grab", Gesture.SLIP: "slip", Gesture.TOUCH: "touch"}
-_MOVING = frozenset({"transport", "approach", "retreat"})
 _ALWAYS = frozenset({"fault_detected"})
 #: Clock arithmetic slack [s]: a duration within 1 ns of its limit has reached it.
 _EPS_S = 1e-9
@@ -52,7 +53,8 @@ HELD_MASS_GAIN = 0.2
 
 
 def _accepting_states() -> dict[str, frozenset[str]]:
-    """Map each chart event to the leaf states that have a transition for it."""
+    """Map each chart event to the states that have a transition for it (the leaf states'
+    ids equal their :class:`ChartState`)."""
     accepts: dict[str, set[str]] = {}
     for state in HandoverChart.states_map.values():
         for transition in state.transitions:
@@ -107,7 +109,7 @@ class ControllerOutputs(NamedTuple):
     """
 
     t_s: float
-    state: str
+    state: ChartState
     gripper_closed: bool
     motions: tuple[MotionCommand, ...]
     rezero_bias: bool
@@ -123,6 +125,14 @@ class ControllerOutputs(NamedTuple):
     def motion(self) -> MotionCommand | None:
         """The last motion command of this cycle, or None."""
         return self.motions[-1] if self.motions else None
+
+
+#: What a state's watcher returns: the gate's verdict (engaged only) and a re-zero request.
+_Watch = tuple[GateVerdict | None, bool]
+_NOTHING: _Watch = (None, False)
+_REZERO: _Watch = (None, True)
+#: A state's watcher: (inputs, contact force (3,) base [N], its norm [N], held mass [kg], t [s]).
+_Watcher = Callable[[ControllerInputs, np.ndarray, float, float, float], _Watch]
 
 
 class HandoverController:
@@ -151,6 +161,8 @@ class HandoverController:
         self._contact_lapsed = True  # no contact since the onset lift was taken: take a new one
         self._step_index = 0
         self._state_id = self.chart.state_id  # cached: the chart changes only in _send
+        self._watcher_of = self._watchers()
+        self._watcher = self._watcher_of.get(self._state_id)  # the active state's, cached too
         self._motion_step = -1
         self._entered_s = 0.0
         self._entered_step = 0
@@ -170,9 +182,9 @@ class HandoverController:
         self._sent: list[str] = []
 
     @property
-    def state(self) -> str:
-        """The chart's active leaf state."""
-        return "fault" if self._latched_fault is not None else self._state_id
+    def state(self) -> ChartState:
+        """The chart's active leaf state (``fault`` once a fault is latched outside it)."""
+        return ChartState.FAULT if self._latched_fault is not None else self._state_id
 
     def step(self, inputs: ControllerInputs) -> ControllerOutputs:
         """Return this cycle's commands for ``inputs`` (one call per control cycle)."""
@@ -220,7 +232,7 @@ class HandoverController:
 
     # -- one cycle ---------------------------------------------------------------------------
 
-    def _cycle(self, inp: ControllerInputs) -> tuple[GateVerdict | None, bool]:
+    def _cycle(self, inp: ControllerInputs) -> _Watch:
         t = float(inp.t_s)
         if not math.isfinite(t):
             raise ValueError(f"t_s must be finite, got {inp.t_s!r}")
@@ -230,7 +242,7 @@ class HandoverController:
         fault = self._safety.update(raw, force, held, bool(inp.cycle_overrun))
         if fault is not None:
             self._fault(t, str(fault))
-            return None, False
+            return _NOTHING
         contact_now = inp.active_gesture.is_contact
         self._steps.update(float(force[0]), float(force[1]), float(force[2]), contact_now)
         if not self._started:
@@ -260,7 +272,8 @@ class HandoverController:
         if not contact:
             self._contact_lapsed = True
 
-        gate, rezero = self._watch(inp, force, force_norm, held, t)
+        watcher = self._watcher
+        gate, rezero = _NOTHING if watcher is None else watcher(inp, force, force_norm, held, t)
         deadline = self.chart.deadline
         if deadline is not None and deadline.state == self._state_id and t >= deadline.t_s - _EPS_S:
             self._send(deadline.event, t)
@@ -308,48 +321,71 @@ class HandoverController:
         away = away_direction_xy(inp.flange_position_base_m, self.config.person_direction_xy)
         return None if away is None else (float(away[0]), float(away[1]))
 
-    def _watch(
-        self, inp: ControllerInputs, force: np.ndarray, force_norm: float, held: float, t: float
-    ) -> tuple[GateVerdict | None, bool]:
-        """Turn the active state's continuous condition into its event; return gate, rezero."""
-        state = self._state_id
-        fresh = self._step_index > self._entered_step  # readings reflect this state's commands
-        if state == "acquire":
-            self._watch_acquire(inp, held, t)
-        elif state in _MOVING:
-            if inp.motion_done and self._step_index > self._motion_step:
-                self._send("arrived", t)
-        elif state in ("transport_paused", "retreat_paused"):
-            if t - self._last_contact_s >= self.config.bump.clear_s - _EPS_S:
-                self._send("contact_cleared", t)
-        elif state == "present":
-            if inp.active_gesture is Gesture.GRAB:
-                # Still grabbing on return (after a regrasp):
-                # no new onset will come, so the detector's state engages.
-                self._send("grab", t)
-                return None, False
-            cfg = self.config.present
-            if (
-                self.chart.rezero_pending
-                and t - self._entered_s >= cfg.rezero_settle_s - _EPS_S
-                and not inp.active_gesture.is_contact
-                and force_norm <= cfg.rezero_max_force_n
-            ):
-                self.chart.rezero_pending = False
-                return None, True
-        elif state == "engaged":
-            return self._watch_gate(inp, force, held, t), False
-        elif state == "releasing":
-            if inp.gripper_open and fresh:
-                self._send("gripper_opened", t)
-        elif state == "verify":
-            self._watch_verify(inp, held, t)
-        elif state == "regrasp":
-            if inp.gripper_closed and fresh:
-                self._send("gripper_closed", t)
-        return None, False
+    def _watchers(self) -> dict[ChartState, _Watcher]:
+        """The active state's watcher, by state: it turns the state's continuous condition
+        into the state's event. States without one wait for gesture events or deadlines."""
+        watchers: dict[ChartState, _Watcher] = {
+            ChartState.ACQUIRE: self._watch_acquire,
+            ChartState.PRESENT: self._watch_present,
+            ChartState.ENGAGED: self._watch_gate,
+            ChartState.RELEASING: self._watch_releasing,
+            ChartState.VERIFY: self._watch_verify,
+            ChartState.REGRASP: self._watch_regrasp,
+        }
+        watchers.update(dict.fromkeys(MOVING, self._watch_arrival))
+        watchers.update(dict.fromkeys(PAUSED, self._watch_pause))
+        return watchers
 
-    def _watch_acquire(self, inp: ControllerInputs, held: float, t: float) -> None:
+    def _watch_arrival(
+        self, inp: ControllerInputs, force: np.ndarray, force_norm: float, held: float, t: float
+    ) -> _Watch:
+        if inp.motion_done and self._step_index > self._motion_step:
+            self._send("arrived", t)
+        return _NOTHING
+
+    def _watch_pause(
+        self, inp: ControllerInputs, force: np.ndarray, force_norm: float, held: float, t: float
+    ) -> _Watch:
+        if t - self._last_contact_s >= self.config.bump.clear_s - _EPS_S:
+            self._send("contact_cleared", t)
+        return _NOTHING
+
+    def _watch_present(
+        self, inp: ControllerInputs, force: np.ndarray, force_norm: float, held: float, t: float
+    ) -> _Watch:
+        if inp.active_gesture is Gesture.GRAB:
+            # Still grabbing on return (after a regrasp):
+            # no new onset will come, so the detector's state engages.
+            self._send("grab", t)
+            return _NOTHING
+        cfg = self.config.present
+        if (
+            self.chart.rezero_pending
+            and t - self._entered_s >= cfg.rezero_settle_s - _EPS_S
+            and not inp.active_gesture.is_contact
+            and force_norm <= cfg.rezero_max_force_n
+            and self.chart.take_rezero()
+        ):
+            return _REZERO
+        return _NOTHING
+
+    def _watch_releasing(
+        self, inp: ControllerInputs, force: np.ndarray, force_norm: float, held: float, t: float
+    ) -> _Watch:
+        if inp.gripper_open and self._step_index > self._entered_step:
+            self._send("gripper_opened", t)  # a reading that reflects the open command
+        return _NOTHING
+
+    def _watch_regrasp(
+        self, inp: ControllerInputs, force: np.ndarray, force_norm: float, held: float, t: float
+    ) -> _Watch:
+        if inp.gripper_closed and self._step_index > self._entered_step:
+            self._send("gripper_closed", t)  # a reading that reflects the close command
+        return _NOTHING
+
+    def _watch_acquire(
+        self, inp: ControllerInputs, force: np.ndarray, force_norm: float, held: float, t: float
+    ) -> _Watch:
         cfg = self.config.acquire
         given = inp.expected_mass_kg
         plausible = held >= cfg.min_mass_kg and (
@@ -357,7 +393,7 @@ class HandoverController:
         )
         if not (inp.gripper_closed and plausible):
             self._acquire_since_s = None
-            return
+            return _NOTHING
         if self._acquire_since_s is None:
             self._acquire_since_s = t
             self._acquire_mass_sum = 0.0
@@ -365,7 +401,7 @@ class HandoverController:
         # The first settle_s lets the estimate's filter settle on the new load; the mass is
         # the mean over the second settle_s (averaging the rise would under-estimate it).
         if t - self._acquire_since_s < cfg.settle_s - _EPS_S:
-            return
+            return _NOTHING
         self._acquire_mass_sum += held
         self._acquire_samples += 1
         if t - self._acquire_since_s >= 2.0 * cfg.settle_s - _EPS_S:
@@ -373,10 +409,11 @@ class HandoverController:
             if given is None:
                 self._expected_mass_kg = self._learned_mass_kg
             self._send("object_held", t)
+        return _NOTHING
 
     def _watch_gate(
-        self, inp: ControllerInputs, force: np.ndarray, held: float, t: float
-    ) -> GateVerdict:
+        self, inp: ControllerInputs, force: np.ndarray, force_norm: float, held: float, t: float
+    ) -> _Watch:
         thresholds = self.config.gate
         grab_held = inp.active_gesture is Gesture.GRAB
         share = load_share(held, self._expected_mass_kg)
@@ -402,13 +439,15 @@ class HandoverController:
         verdict = gate_step(self._dwell, t, grab_held, share, lift, pull, rise, thresholds)
         if verdict.release:
             self._send("release", t, verdict=verdict)
-        return verdict
+        return verdict, False
 
-    def _watch_verify(self, inp: ControllerInputs, held: float, t: float) -> None:
+    def _watch_verify(
+        self, inp: ControllerInputs, force: np.ndarray, force_norm: float, held: float, t: float
+    ) -> _Watch:
         cfg = self.config.verify
         payload = self._expected_mass_kg
         if payload is None:
-            return
+            return _NOTHING
         # Judge the load only once the fingers are fully open and the estimate has settled
         # (a grab can end while the gripper is still opening); a gripper that never reports
         # open is judged after the release timeout (the load then remains: regrasp).
@@ -420,11 +459,12 @@ class HandoverController:
             self._verify_open_s = None
             since = self._entered_s + self.config.timeouts.release_s
         if t - since < cfg.settle_s - _EPS_S:
-            return
+            return _NOTHING
         if held <= cfg.left_fraction * payload:
             self._send("load_left", t)
         elif held >= cfg.remains_fraction * payload:
             self._send("load_remains", t)
+        return _NOTHING
 
     # -- sending -----------------------------------------------------------------------------
 
@@ -437,21 +477,22 @@ class HandoverController:
         if self.chart.motions:
             self._motion_step = self._step_index  # "done" must describe the new command
         new_state = self._state_id = self.chart.state_id
-        if new_state != state:
+        if new_state is not state:
+            self._watcher = self._watcher_of.get(new_state)
             self._entered_s = t
             self._entered_step = self._step_index
-            if new_state == "engaged":
+            if new_state is ChartState.ENGAGED:
                 self._dwell.reset()
                 self._lift_rise.reset()
                 # A new contact takes a new onset; a revised guess of one keeps its onset, and
                 # so does a grab the detector lost for less than the grace time (the chart
                 # kept it in grab_lapsed): the same hands, and by then maybe a take under way.
-                if self._contact_lapsed and state != "grab_lapsed":
+                if self._contact_lapsed and state is not ChartState.GRAB_LAPSED:
                     self._onset_lift.reset()
                 self._contact_lapsed = False
-            if new_state == "acquire":
+            if new_state is ChartState.ACQUIRE:
                 self._acquire_since_s = None
-            if new_state == "verify":
+            if new_state is ChartState.VERIFY:
                 self._verify_open_s = None
 
     @property
@@ -464,6 +505,6 @@ class HandoverController:
             self._send("fault_detected", t, reason=reason)
         except Exception as exc:
             reason = f"{reason}; then {exc!r}"
-        if self._state_id != "fault":
+        if self._state_id is not ChartState.FAULT:
             self._latched_fault = reason
             self._latched_step = self._step_index

@@ -19,6 +19,7 @@ import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from behaviors.states import ChartState
 from handover.episode import EpisodeOptions, load_controller_config, run_episode
 from handover.world.scenario import load_scenario
 
@@ -80,7 +81,7 @@ def run_case(case: dict[str, object], config_path: str | None, tmp: str) -> tupl
     config = load_controller_config(Path(config_path) if config_path else None)
     options = EpisodeOptions(controller=config, write=False, progress=False)
     summary = run_episode(load_scenario(str(path)), options)
-    opened = any(s["state"] == "releasing" for s in summary["states"])
+    opened = any(s["state"] == ChartState.RELEASING for s in summary["states"])
     return case, summary["outcome"], opened
 
 

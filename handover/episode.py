@@ -28,6 +28,7 @@ import pinocchio as pin
 
 from behaviors.config import ControllerConfig
 from behaviors.controller import ControllerOutputs, HandoverController
+from behaviors.states import ChartState
 from handover.clock import LoopClock, SimClock
 from handover.config import SIM_CONFIGS, load_dataclass
 from handover.loop import (
@@ -40,7 +41,7 @@ from handover.loop import (
 from handover.record.cycle import CycleRecord
 from handover.world.outcome import judge_outcome
 from handover.world.person import SimulatedPerson
-from handover.world.scenario import FaultSpec, Scenario
+from handover.world.scenario import FaultSpec, Phase, Scenario
 from handover.world.sim_params import load_sim_params
 from perception.detector import GestureDetector
 from robot.backend import Backend
@@ -56,6 +57,11 @@ HOME_SEED_RAD = np.array([3.324, -1.646, 2.294, -2.219, -1.571, -1.389])
 ZERO_CYCLES = 100
 #: Cycles the episode runs on after the controller finishes (the log shows the end state).
 TAIL_CYCLES = 50
+#: The scenario phase (a person's timeline starts from it) the chart enters with each state.
+_PHASE_OF_STATE: dict[ChartState, Phase] = {
+    ChartState.TRANSPORT: "transport",
+    ChartState.PRESENT: "present",
+}
 
 
 @dataclass(frozen=True)
@@ -158,9 +164,11 @@ class SimWorld:
     def after_cycle(self, record: CycleRecord) -> None:
         """Act for the coming period: start phases, inject faults, apply the person's forces."""
         sim, person, t = self.sim, self.person, record.t_s
-        if record.chart_state in ("transport", "present"):
-            person.phase_started(record.chart_state, t)
-            self.phase_start.setdefault(record.chart_state, t)
+        state = record.chart_state
+        if state is not None and state in _PHASE_OF_STATE:
+            phase = _PHASE_OF_STATE[state]
+            person.phase_started(phase, t)
+            self.phase_start.setdefault(phase, t)
         self.faults.step(t, self.phase_start, sim)
         truth = person.truth(t)
         sim.set_person_holding(truth.holding)
@@ -394,7 +402,7 @@ class EpisodeTracker:
         if force > self.max_force_n:  # NaN compares false
             self.max_force_n = force
         truth = record.truth or {}
-        if self.t_release_cmd is None and record.chart_state == "releasing":
+        if self.t_release_cmd is None and record.chart_state == ChartState.RELEASING:
             self.t_release_cmd = record.t_s
             self.t_take_start = truth.get("take_start_s")
         if self.t_released is None and self.t_release_cmd is not None:

@@ -26,6 +26,7 @@ import pinocchio as pin
 
 from behaviors.commands import Hold, MotionCommand, MoveTo, Resume, Stop
 from behaviors.controller import ControllerInputs, ControllerOutputs, HandoverController
+from behaviors.states import BEFORE_LOAD_MODEL, NO_DRIFT_TRACKING, ChartState
 from handover.record.cycle import CycleRecord
 from perception.detector import GestureDetector
 from perception.gestures import LABELS, GestureEvent
@@ -45,14 +46,6 @@ HELD_MASS_TAU_S = 0.01
 NO_CONTACT_N = (0.0, 0.0, 0.0)
 _IDENTITY3 = np.eye(3)
 _IDENTITY3.setflags(write=False)
-#: Controller states without bias drift tracking: a person is expected to touch the object,
-#: or (acquire) the object's weight is on the sensor before the load model includes it. The
-#: tracker would fold part of that weight into the bias (5 % of a 2 kg object over the
-#: acquire's 0.4 s), the mass learned at acquire would be that much low, and the missing
-#: weight would show as a lasting "contact" all through transport.
-_NO_DRIFT_STATES = frozenset(
-    {"acquire", "engaged", "grab_lapsed", "slipping", "releasing", "verify", "regrasp"}
-)
 
 
 @contextmanager
@@ -173,7 +166,7 @@ class HandoverLoop:
         self._gravity_base = np.array([0.0, 0.0, -1.0])
         self._q_cmd = state.q_rad  # read-only (RobotState): shared, never written
         self._gripper_cmd: bool | None = None
-        self._state = ""
+        self._state = ChartState.IDLE  # the chart's state as of the last cycle's decision
         self._fault_pending: str | None = None
         self._observed = False  # observe() has run (the zeroing note is logged once)
         # Mean compensated wrench over the last grasp settle (gripper-only model), for the COM.
@@ -198,7 +191,7 @@ class HandoverLoop:
         try:
             ddq = self.accel.update(state.dq_rad_s)
             if math.isfinite(sum(raw.tolist())):  # False for any NaN or inf
-                free = not self.detector.in_contact and self._state not in _NO_DRIFT_STATES
+                free = not self.detector.in_contact and self._state not in NO_DRIFT_TRACKING
                 contact = self.compensator.update(
                     state.q_rad, state.dq_rad_s, ddq, raw, contact_free=free
                 )
@@ -216,7 +209,7 @@ class HandoverLoop:
                 contact_sensor = contact.wrench_sensor
                 force_base = contact.force_base_n
                 self.held.update(force_base)
-                if self._state not in ("", "idle", "acquire"):
+                if self._state not in BEFORE_LOAD_MODEL:
                     # While grasping, the object's weight shows as "contact" until the load
                     # model includes it: the detector starts afresh once it does.
                     events, probabilities = self._detect(t, contact_sensor)
@@ -357,7 +350,7 @@ class HandoverLoop:
 
     def _track_grasp(self, contact_sensor: np.ndarray) -> None:
         """Running mean (over ~0.2 s) of the compensated wrench while acquiring, gripper closed."""
-        if self._state == "acquire" and self._gripper_cmd:
+        if self._state is ChartState.ACQUIRE and self._gripper_cmd:
             self._grasp_n = min(self._grasp_n + 1, 100)
             self._grasp_mean += (contact_sensor - self._grasp_mean) / self._grasp_n
         elif self._grasp_n:

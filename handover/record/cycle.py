@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from behaviors.states import ChartState
 from perception.gestures import GestureEvent
 
 
@@ -32,7 +33,7 @@ class CycleRecord:
     gripper_opening: float  # 0 closed .. 1 open
     gripper_cmd_closed: bool  # what the controller commands
     compute_us: float  # controller compute in this cycle, wall clock (simulator step excluded)
-    chart_state: str | None = None  # set on the cycle the state changes
+    chart_state: ChartState | None = None  # set on the cycle the state changes
     probabilities: dict[str, float] | None = None  # set on detector hops
     events: tuple[GestureEvent, ...] = ()
     gate: dict[str, Any] | None = None  # release-gate inputs and verdict, while engaged

@@ -27,6 +27,7 @@ from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
+from behaviors.states import ChartState  # noqa: E402
 from handover.record.mcap_log import EpisodeLog  # noqa: E402
 from perception.gestures import LABELS, GestureEvent  # noqa: E402
 
@@ -39,24 +40,24 @@ _GESTURE_COLOURS = {
 }
 #: Chart states by what they mean: moving blues, offering oranges, a person handling the
 #: object greens, leaving purples, stopped reds. Other states get the remaining tab20 colours.
-_STATE_COLOURS = {
-    "idle": "#e0e0e0",
-    "acquire": "#9ecae1",
-    "transport": "#c6dbef",
-    "transport_paused": "#6baed6",
-    "present": "#fdd0a2",
-    "approach": "#fdae6b",
-    "engaged": "#a1d99b",
-    "grab_lapsed": "#d9f0a3",
-    "slipping": "#fcbba1",
-    "releasing": "#31a354",
-    "verify": "#74c476",
-    "regrasp": "#fd8d3c",
-    "retreat": "#dadaeb",
-    "retreat_paused": "#9e9ac8",
-    "done": "#bcbddc",
-    "safe_hold": "#fb6a4a",
-    "fault": "#cb181d",
+_STATE_COLOURS: dict[str, str] = {
+    ChartState.IDLE: "#e0e0e0",
+    ChartState.ACQUIRE: "#9ecae1",
+    ChartState.TRANSPORT: "#c6dbef",
+    ChartState.TRANSPORT_PAUSED: "#6baed6",
+    ChartState.PRESENT: "#fdd0a2",
+    ChartState.APPROACH: "#fdae6b",
+    ChartState.ENGAGED: "#a1d99b",
+    ChartState.GRAB_LAPSED: "#d9f0a3",
+    ChartState.SLIPPING: "#fcbba1",
+    ChartState.RELEASING: "#31a354",
+    ChartState.VERIFY: "#74c476",
+    ChartState.REGRASP: "#fd8d3c",
+    ChartState.RETREAT: "#dadaeb",
+    ChartState.RETREAT_PAUSED: "#9e9ac8",
+    ChartState.DONE: "#bcbddc",
+    ChartState.SAFE_HOLD: "#fb6a4a",
+    ChartState.FAULT: "#cb181d",
 }
 _STATE_CMAP = plt.get_cmap("tab20")
 #: How much the probability bands fade where the detector reports no gesture.

@@ -42,6 +42,7 @@ from dataclasses import asdict, dataclass, replace
 from behaviors.config import ControllerConfig, GateThresholds
 from behaviors.controller import ControllerOutputs
 from behaviors.release_gate import DwellTracker, gate_step
+from behaviors.states import HANDLING, ChartState
 from handover.record.cycle import CycleRecord
 from handover.tune.population import sample_scenario
 from handover.tune.sweep import EpisodeResult, SweepJob, run_task
@@ -49,8 +50,6 @@ from handover.world.scenario import Scenario
 
 #: A force no reading reaches (the safety rules fault above 40 N first) [N].
 NEVER_N = 1e9
-#: The chart states in which the loop handles the arm as in ``releasing``.
-HANDLING = frozenset({"engaged", "grab_lapsed", "slipping"})
 #: The controller's clock slack for deadlines [s] (behaviors.controller._EPS_S).
 DEADLINE_SLACK_S = 1e-9
 #: Chart events that leave ``grab_lapsed`` before its deadline is checked.
@@ -211,7 +210,7 @@ class ReferenceRun:
         self._live = list(unique.values())  # not released yet
         self._watching = [w for g, w in self.watches.items() if g != reference_grace_s]
         self.t_s: list[float] = []
-        self.state: list[str] = []
+        self.state: list[ChartState] = []
         self.holding: list[bool] = []
         self.take_start_s: list[float | None] = []
         self.step0: int | None = None  # simulator step of cycle 0
@@ -224,7 +223,7 @@ class ReferenceRun:
         t = record.t_s
         if self.step0 is None:
             self.step0 = int(round(t / self.period_s))
-        if outputs.state == "releasing":  # reference_config makes this impossible
+        if outputs.state is ChartState.RELEASING:  # reference_config makes this impossible
             raise RuntimeError("the reference episode released: its gate must never open")
         truth = record.truth or {}
         self.t_s.append(t)

@@ -132,7 +132,7 @@ class HandoverChart(StateChart):
         self.home_position_m = _position(home_position_m, "home_position_m")
         self.handover_position_m = _position(handover_position_m, "handover_position_m")
         self.now_s = 0.0
-        self.gripper_closed_cmd = False
+        self.gripper_cmd_closed = False
         self.motions: list[MotionCommand] = []
         self.load_change: LoadChange | None = None
         self._rezero_pending = False
@@ -236,7 +236,7 @@ class HandoverChart(StateChart):
     # -- state entry actions -------------------------------------------------------------------
 
     def on_enter_acquire(self) -> None:
-        self.gripper_closed_cmd = True
+        self.gripper_cmd_closed = True
         self._arm(ChartState.ACQUIRE, "acquire_timeout", self.config.timeouts.acquire_s)
 
     def on_enter_present(self, source: State | None = None) -> None:
@@ -253,7 +253,7 @@ class HandoverChart(StateChart):
         self._arm(ChartState.GRAB_LAPSED, "grace_elapsed", self.config.gestures.grace_s)
 
     def on_enter_releasing(self) -> None:
-        self.gripper_closed_cmd = False
+        self.gripper_cmd_closed = False
         self._arm(ChartState.RELEASING, "release_timeout", self.config.timeouts.release_s)
 
     def on_enter_verify(self) -> None:
@@ -266,7 +266,7 @@ class HandoverChart(StateChart):
         self._arm(ChartState.RETREAT_PAUSED, "pause_timeout", self.config.timeouts.paused_s)
 
     def on_enter_regrasp(self) -> None:
-        self.gripper_closed_cmd = True
+        self.gripper_cmd_closed = True
         self._arm(ChartState.REGRASP, "regrasp_timeout", self.config.timeouts.regrasp_s)
 
     def on_enter_done(self) -> None:
@@ -283,7 +283,7 @@ class HandoverChart(StateChart):
     ) -> None:
         # Never opens: the gripper closes on (or keeps) the object unless it was handed over.
         if not self.object_released:
-            self.gripper_closed_cmd = True
+            self.gripper_cmd_closed = True
         self.deadline = None
         self.outcome = "fault"
         if error is not None:

@@ -70,11 +70,12 @@ class ControllerInputs(NamedTuple):
     """One cycle's readings, as plain data (a NamedTuple: immutable, and built every 2 ms
     five times cheaper than a frozen dataclass).
 
-    ``t_s`` [s]: the loop's clock. ``raw_wrench_sensor`` (6,) [N, Nm]: the uncompensated wrist
-    reading, sensor frame (for the NaN/frozen/saturation rules). ``contact_force_base_n`` (3,)
+    ``t_s`` [s]: the loop's clock. ``wrench_raw_sensor`` (6,) [N, Nm]: the uncompensated wrist
+    reading, sensor frame (for the NaN/frozen/saturation rules). ``force_contact_base_n`` (3,)
     [N]: the compensated contact force the environment exerts on the tool, base frame.
     ``held_mass_kg``: the estimate of what the gripper carries beyond itself.
-    ``gripper_closed`` / ``gripper_open``: the gripper reports fully closed / fully open.
+    ``gripper_is_closed`` / ``gripper_is_open``: the gripper reports (measures) fully closed /
+    fully open.
     ``motion_done``: the trajectory has reached its goal (or is at rest after a hold), as of
     the commands returned by the previous step. ``flange_position_base_m`` (3,) [m].
     ``events``: the detector's gesture events new this cycle, in order; ``active_gesture``:
@@ -83,11 +84,11 @@ class ControllerInputs(NamedTuple):
     """
 
     t_s: float
-    raw_wrench_sensor: np.ndarray
-    contact_force_base_n: np.ndarray
+    wrench_raw_sensor: np.ndarray
+    force_contact_base_n: np.ndarray
     held_mass_kg: float
-    gripper_closed: bool
-    gripper_open: bool
+    gripper_is_closed: bool
+    gripper_is_open: bool
     motion_done: bool
     flange_position_base_m: np.ndarray
     events: tuple[GestureEvent, ...] = ()
@@ -99,10 +100,11 @@ class ControllerInputs(NamedTuple):
 class ControllerOutputs(NamedTuple):
     """What the loop applies this cycle and logs (immutable, like :class:`ControllerInputs`).
 
-    ``gripper_closed``: the desired gripper state (hold it every cycle). ``motions``: commands
-    new this cycle, to apply in order (usually none). ``rezero_bias``: re-zero the sensor bias
-    now (nothing touches, arm still). ``load_changed``: the payload the compensation should
-    use from now on, on the cycle it changes. ``state``: the chart's leaf state.
+    ``gripper_cmd_closed``: the gripper command, True to close (hold it every cycle).
+    ``motions``: commands new this cycle, to apply in order (usually none). The sensing
+    requests: ``rezero_bias``, re-zero the sensor bias now (nothing touches, arm still);
+    ``load_changed``, the payload the compensation should use from now on, on the cycle it
+    changes. ``state``: the chart's leaf state.
     ``outcome``: set once the episode has an outcome; ``done``: a final state is reached.
     ``gate``: the release gate's verdict while engaged. ``events_sent``: the chart events of
     this cycle. ``expected_mass_kg``: the payload mass the load share uses [kg].
@@ -110,7 +112,7 @@ class ControllerOutputs(NamedTuple):
 
     t_s: float
     state: ChartState
-    gripper_closed: bool
+    gripper_cmd_closed: bool
     motions: tuple[MotionCommand, ...]
     rezero_bias: bool
     load_changed: LoadChange | None
@@ -207,7 +209,7 @@ class HandoverController:
         return ControllerOutputs(
             t_s=inputs.t_s,
             state=self.state,
-            gripper_closed=self.chart.gripper_closed_cmd or (faulted and not self._released),
+            gripper_cmd_closed=self.chart.gripper_cmd_closed or (faulted and not self._released),
             motions=motions,
             rezero_bias=rezero,
             load_changed=load,
@@ -236,8 +238,8 @@ class HandoverController:
         t = float(inp.t_s)
         if not math.isfinite(t):
             raise ValueError(f"t_s must be finite, got {inp.t_s!r}")
-        raw = np.asarray(inp.raw_wrench_sensor, dtype=float).reshape(6)
-        force = np.asarray(inp.contact_force_base_n, dtype=float).reshape(3)
+        raw = np.asarray(inp.wrench_raw_sensor, dtype=float).reshape(6)
+        force = np.asarray(inp.force_contact_base_n, dtype=float).reshape(3)
         held = float(inp.held_mass_kg)
         fault = self._safety.update(raw, force, held, bool(inp.cycle_overrun))
         if fault is not None:
@@ -372,14 +374,14 @@ class HandoverController:
     def _watch_releasing(
         self, inp: ControllerInputs, force: np.ndarray, force_norm: float, held: float, t: float
     ) -> _Watch:
-        if inp.gripper_open and self._step_index > self._entered_step:
+        if inp.gripper_is_open and self._step_index > self._entered_step:
             self._send("gripper_opened", t)  # a reading that reflects the open command
         return _NOTHING
 
     def _watch_regrasp(
         self, inp: ControllerInputs, force: np.ndarray, force_norm: float, held: float, t: float
     ) -> _Watch:
-        if inp.gripper_closed and self._step_index > self._entered_step:
+        if inp.gripper_is_closed and self._step_index > self._entered_step:
             self._send("gripper_closed", t)  # a reading that reflects the close command
         return _NOTHING
 
@@ -391,7 +393,7 @@ class HandoverController:
         plausible = held >= cfg.min_mass_kg and (
             given is None or abs(held - given) <= cfg.mass_tolerance * given
         )
-        if not (inp.gripper_closed and plausible):
+        if not (inp.gripper_is_closed and plausible):
             self._acquire_since_s = None
             return _NOTHING
         if self._acquire_since_s is None:
@@ -451,7 +453,7 @@ class HandoverController:
         # Judge the load only once the fingers are fully open and the estimate has settled
         # (a grab can end while the gripper is still opening); a gripper that never reports
         # open is judged after the release timeout (the load then remains: regrasp).
-        if inp.gripper_open:
+        if inp.gripper_is_open:
             if self._verify_open_s is None:
                 self._verify_open_s = t
             since = self._verify_open_s

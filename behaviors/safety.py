@@ -46,15 +46,15 @@ def _values(array: np.ndarray | Sequence[float], n: int) -> list[float]:
 
 
 def check_finite(
-    raw_wrench_sensor: np.ndarray | Sequence[float],
-    contact_force_base_n: np.ndarray | Sequence[float],
+    wrench_raw_sensor: np.ndarray | Sequence[float],
+    force_contact_base_n: np.ndarray | Sequence[float],
     held_mass_kg: float,
 ) -> Fault | None:
     """Return a ``non_finite`` fault when any value is NaN or inf, else None."""
-    raw = _values(raw_wrench_sensor, 6)
+    raw = _values(wrench_raw_sensor, 6)
     if not all(map(math.isfinite, raw)):
         return Fault("non_finite", f"raw wrench {raw}")
-    force = _values(contact_force_base_n, 3)
+    force = _values(force_contact_base_n, 3)
     if not all(map(math.isfinite, force)):
         return Fault("non_finite", f"contact force {force}")
     if not math.isfinite(held_mass_kg):
@@ -63,10 +63,10 @@ def check_finite(
 
 
 def check_saturation(
-    raw_wrench_sensor: np.ndarray | Sequence[float], limits: SafetyLimits
+    wrench_raw_sensor: np.ndarray | Sequence[float], limits: SafetyLimits
 ) -> Fault | None:
     """Return a ``saturated`` fault when a raw axis [N, Nm] reaches the margin of its range."""
-    w = [abs(v) for v in _values(raw_wrench_sensor, 6)]
+    w = [abs(v) for v in _values(wrench_raw_sensor, 6)]
     force_level = limits.saturation_margin * limits.sensor_force_range_n
     torque_level = limits.saturation_margin * limits.sensor_torque_range_nm
     if max(w[:3]) >= force_level:
@@ -123,14 +123,14 @@ class SafetyMonitor:
 
     def update(
         self,
-        raw_wrench_sensor: np.ndarray | Sequence[float],
-        contact_force_base_n: np.ndarray | Sequence[float],
+        wrench_raw_sensor: np.ndarray | Sequence[float],
+        force_contact_base_n: np.ndarray | Sequence[float],
         held_mass_kg: float,
         cycle_overrun: bool,
     ) -> Fault | None:
         """Return the first fault this cycle's readings fire, or None."""
-        raw = _values(raw_wrench_sensor, 6)
-        force = _values(contact_force_base_n, 3)
+        raw = _values(wrench_raw_sensor, 6)
+        force = _values(force_contact_base_n, 3)
         self._repeats = self._repeats + 1 if raw == self._previous else 0
         self._previous = raw
         self._overruns = self._overruns + 1 if cycle_overrun else 0

@@ -87,7 +87,7 @@ def record(
         previous_dq = s.dq_rad_s.copy()
         for source, comp in comps.items():
             contact = comp.update(s.q_rad, s.dq_rad_s, ddq[source], s.wrench_sensor)
-            forces[source].append(contact.wrench_sensor[:3])
+            forces[source].append(contact.wrench_contact_sensor[:3])
 
     if case == "rest":
         for offset in REST_OFFSETS_RAD:

@@ -189,7 +189,7 @@ def arm_false_onsets(detector: GestureDetector, seed: int, minutes: float) -> tu
         ddq = estimator.update(state.dq_rad_s)
         free = not detector.in_contact
         c = compensator.update(state.q_rad, state.dq_rad_s, ddq, state.wrench_sensor, free)
-        wrench = c.wrench_sensor[: detector._c]
+        wrench = c.wrench_contact_sensor[: detector._c]
         onsets += sum(1 for e in detector.push(state.t_s, wrench) if e.kind == "onset")
     return onsets, n / 500.0
 

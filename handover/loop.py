@@ -163,7 +163,7 @@ class HandoverLoop:
             sensor.placement.isApprox(flange.placement, 1e-12)
         )
         self._com_prior = np.array([0.0, 0.0, tcp_offset_m])
-        self._gravity_base = np.array([0.0, 0.0, -1.0])
+        self._gravity_dir_base = np.array([0.0, 0.0, -1.0])
         self._q_cmd = state.q_rad  # read-only (RobotState): shared, never written
         self._gripper_cmd: bool | None = None
         self._state = ChartState.IDLE  # the chart's state as of the last cycle's decision
@@ -198,7 +198,7 @@ class HandoverLoop:
             else:
                 contact = None
             if contact is not None and self._sensor_is_flange:  # its forward kinematics did
-                rotation = self.compensator.sensor_rotation_base
+                rotation = self.compensator.rotation_base_sensor
                 flange_position = self.compensator.sensor_position_base_m
             else:
                 pin.framesForwardKinematics(self.model.model, self._data, state.q_rad)
@@ -206,8 +206,8 @@ class HandoverLoop:
                 rotation = np.array(placement.rotation)
                 flange_position = np.array(placement.translation)
             if contact is not None:
-                contact_sensor = contact.wrench_sensor
-                force_base = contact.force_base_n
+                contact_sensor = contact.wrench_contact_sensor
+                force_base = contact.force_contact_base_n
                 self.held.update(force_base)
                 if self._state not in BEFORE_LOAD_MODEL:
                     # While grasping, the object's weight shows as "contact" until the load
@@ -216,11 +216,11 @@ class HandoverLoop:
                 self._track_grasp(contact_sensor)
             inputs = ControllerInputs(
                 t_s=t,
-                raw_wrench_sensor=raw,
-                contact_force_base_n=force_base,
+                wrench_raw_sensor=raw,
+                force_contact_base_n=force_base,
                 held_mass_kg=self.held.object_mass_kg,
-                gripper_closed=state.gripper is GripperState.CLOSED,
-                gripper_open=state.gripper is GripperState.OPEN,
+                gripper_is_closed=state.gripper is GripperState.CLOSED,
+                gripper_is_open=state.gripper is GripperState.OPEN,
                 motion_done=self.trajectory.done,
                 flange_position_base_m=flange_position,
                 events=events,
@@ -236,9 +236,9 @@ class HandoverLoop:
             outputs = self._fail(t, f"{type(exc).__name__}: {exc}")
         sample = self._step_motion(t)
         self.backend.command_joints(sample)
-        if outputs.gripper_closed != self._gripper_cmd:
-            self.backend.set_gripper(outputs.gripper_closed)
-            self._gripper_cmd = outputs.gripper_closed
+        if outputs.gripper_cmd_closed != self._gripper_cmd:
+            self.backend.set_gripper(outputs.gripper_cmd_closed)
+            self._gripper_cmd = outputs.gripper_cmd_closed
         compute_us = (time.perf_counter_ns() - t0) / 1000.0
         compute_cpu_us = (time.thread_time_ns() - c0) / 1000.0
         changed = outputs.state if outputs.state != self._state else None
@@ -249,7 +249,7 @@ class HandoverLoop:
             raw,
             contact_sensor,
             force_base,
-            gripper_cmd_closed=bool(outputs.gripper_closed),
+            gripper_cmd_closed=bool(outputs.gripper_cmd_closed),
             compute_us=compute_us,
             compute_cpu_us=compute_cpu_us,
             chart_state=changed,
@@ -300,7 +300,7 @@ class HandoverLoop:
     ) -> None:
         if outputs.load_changed == "with_object":
             mass = outputs.expected_mass_kg or 0.0
-            gravity_sensor = rotation.T @ self._gravity_base
+            gravity_sensor = rotation.T @ self._gravity_dir_base
             self.grasp = grasped_object_from_residual(
                 self._grasp_mean, gravity_sensor, mass, self._com_prior
             )
@@ -369,7 +369,7 @@ class HandoverLoop:
         force_base = np.full(3, np.nan)
         if np.all(np.isfinite(raw)):
             contact = self.compensator.update(state.q_rad, state.dq_rad_s, ddq, raw)
-            contact_sensor, force_base = contact.wrench_sensor, contact.force_base_n
+            contact_sensor, force_base = contact.wrench_contact_sensor, contact.force_contact_base_n
             self.detector.push(state.t_s, contact_sensor[:3])
         self.backend.command_joints(self._q_cmd)
         noted, self._observed = self._observed, True
@@ -390,11 +390,11 @@ def _inputs_after_fault(t: float) -> ControllerInputs:
     nan3 = np.full(3, np.nan)
     return ControllerInputs(
         t_s=t,
-        raw_wrench_sensor=np.full(6, np.nan),
-        contact_force_base_n=nan3,
+        wrench_raw_sensor=np.full(6, np.nan),
+        force_contact_base_n=nan3,
         held_mass_kg=math.nan,
-        gripper_closed=False,
-        gripper_open=False,
+        gripper_is_closed=False,
+        gripper_is_open=False,
         motion_done=False,
         flange_position_base_m=nan3,
     )

@@ -90,20 +90,20 @@ class RecordedContact:
         self._backend = backend
         self._poses = poses
         #: The sensor's pose (base frame) of the cycle last handed out, as the compensator's.
-        self.sensor_rotation_base, self.sensor_position_base_m = poses[0]
+        self.rotation_base_sensor, self.sensor_position_base_m = poses[0]
 
     def update(
         self,
         q_rad: np.ndarray,
         dq_rad_s: np.ndarray,
         ddq_rad_s2: np.ndarray,
-        wrench_sensor: np.ndarray,
+        wrench_raw_sensor: np.ndarray,
         contact_free: bool = False,
     ) -> ContactWrench:
         i = min(self._backend.index, len(self._wrench) - 1)
         w = np.nan_to_num(self._wrench[i])
         r, self.sensor_position_base_m = self._poses[i]
-        self.sensor_rotation_base = r
+        self.rotation_base_sensor = r
         return ContactWrench(w, r @ w[:3], float(np.linalg.norm(w[:3])), r)
 
     def rezero(self) -> np.ndarray:

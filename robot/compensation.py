@@ -74,21 +74,22 @@ class CompensationSettings:
 class ContactWrench(NamedTuple):
     """The compensated wrench: what the person applies to the tool, at the sensor origin.
 
-    ``wrench_sensor``: [fx, fy, fz (N), tx, ty, tz (Nm)] in sensor axes; ``force_base_n``:
-    its force (3,) in base axes; ``force_norm_n``: |force| [N]; ``rotation_base``: the sensor's
-    orientation in the base frame (3, 3) that rotates one into the other.
+    ``wrench_contact_sensor``: [fx, fy, fz (N), tx, ty, tz (Nm)] in sensor axes;
+    ``force_contact_base_n``: its force (3,) in base axes; ``force_norm_n``: |force| [N];
+    ``rotation_base_sensor``: the sensor's orientation in the base frame (3, 3) that rotates
+    one into the other (robot.model names the frames).
     """
 
-    wrench_sensor: np.ndarray
-    force_base_n: np.ndarray
+    wrench_contact_sensor: np.ndarray
+    force_contact_base_n: np.ndarray
     force_norm_n: float
-    rotation_base: np.ndarray
+    rotation_base_sensor: np.ndarray
 
     @property
     def wrench_base(self) -> np.ndarray:
         """The same wrench in base axes (rotated, same reference point) (6,) [N, Nm]."""
-        torque = self.rotation_base.dot(self.wrench_sensor[3:])
-        return np.concatenate((self.force_base_n, torque))
+        torque = self.rotation_base_sensor.dot(self.wrench_contact_sensor[3:])
+        return np.concatenate((self.force_contact_base_n, torque))
 
 
 class WristCompensator:
@@ -118,7 +119,7 @@ class WristCompensator:
         self._theta = load.to_vector()
         #: The sensor's pose (base frame) at the last call's joint angles.
         self.sensor_position_base_m = np.zeros(3)
-        self.sensor_rotation_base = np.eye(3)
+        self.rotation_base_sensor = np.eye(3)
         window = max(1, round(self.settings.rezero_window_s / self.settings.dt_s))
         self._recent: deque[np.ndarray] = deque(maxlen=window)
         tau = self.settings.drift_time_constant_s
@@ -159,7 +160,7 @@ class WristCompensator:
         pin.forwardKinematics(model, data, q_rad)
         placement = pin.updateFramePlacement(model, data, fid)  # a copy, not a view
         self.sensor_position_base_m = placement.translation
-        self.sensor_rotation_base = rotation = placement.rotation
+        self.rotation_base_sensor = rotation = placement.rotation
         return load_wrench, rotation
 
     def update(
@@ -167,19 +168,19 @@ class WristCompensator:
         q_rad: np.ndarray,
         dq_rad_s: np.ndarray,
         ddq_rad_s2: np.ndarray,
-        wrench_sensor: np.ndarray,
+        wrench_raw_sensor: np.ndarray,
         contact_free: bool = False,
     ) -> ContactWrench:
-        """Return this cycle's :class:`ContactWrench` from the raw reading ``wrench_sensor``.
+        """Return this cycle's :class:`ContactWrench` from the raw reading ``wrench_raw_sensor``.
 
         ``contact_free``: the caller knows nothing touches the tool now; the residual then
         feeds the drift tracker (never set it while a person may be touching). A non-finite
         reading gives a non-finite contact wrench and leaves the bias untouched. After the
-        call, ``sensor_position_base_m`` (3,) [m] and ``sensor_rotation_base`` (3, 3) are the
+        call, ``sensor_position_base_m`` (3,) [m] and ``rotation_base_sensor`` (3, 3) are the
         sensor's pose in the base frame at ``q_rad``.
         """
         load_wrench, rotation = self.load_wrench_sensor(q_rad, dq_rad_s, ddq_rad_s2)
-        unloaded = np.subtract(wrench_sensor, load_wrench)  # bias + noise - contact
+        unloaded = np.subtract(wrench_raw_sensor, load_wrench)  # bias + noise - contact
         residual = unloaded - self._bias
         # A sum of six floats is finite only if each is (short of 1e308, itself a fault).
         finite = math.isfinite(sum(unloaded.tolist()))

@@ -282,10 +282,10 @@ class HeldMassEstimator:
             raise ParameterError("load_mass_kg", load_mass_kg, "expected a finite mass >= 0 kg")
         self._load_mass_kg = float(load_mass_kg)
 
-    def update(self, force_base_n: np.ndarray) -> float:
+    def update(self, force_contact_base_n: np.ndarray) -> float:
         """Push this cycle's contact force [N] (3,) in the base frame (the person's force on
         the tool, z up); return the filtered held mass [kg]. A non-finite force is skipped."""
-        upward_n = float(force_base_n[2])
+        upward_n = float(force_contact_base_n[2])
         if not math.isfinite(upward_n):
             return self._held_kg  # a faulty reading: keep the estimate, the fault is seen upstream
         instant = self._load_mass_kg - upward_n / GRAVITY_M_S2

@@ -26,6 +26,12 @@ Tool and payload bodies (the gripper, the held object) are attached rigidly to t
 *after* the force-torque sensor (frame ``ft_sensor``, coincident with the flange: the UR's
 built-in sensor is the flange), so the wrench the sensor measures is the wrench needed to
 move those bodies. Gravity is Pinocchio's default, (0, 0, -9.81) m/s^2 in the base frame.
+
+Names of frames, used throughout the packages: a vector says the frame of its axes last
+(``force_contact_base_n``: in base axes); a rotation says both, target first:
+``rotation_base_sensor`` is the 3x3 ``R`` with ``v_base = R @ v_sensor`` (the sensor's
+orientation in the base frame; ``R.T`` maps the other way); ``sensor_position_base_m`` is
+the sensor's origin in the base frame.
 """
 
 from __future__ import annotations

@@ -41,11 +41,11 @@ class Rig:
         self.t_s = 0.0
         self.motion_cycles = motion_cycles
         self.motion_left = 0
-        self.gripper_closed_cmd = False
-        self.gripper_closed = False
+        self.gripper_cmd_closed = False
+        self.gripper_is_closed = False
         self.object_in_gripper = True
         self.held_mass_kg = 0.0
-        self.force_base_n = np.zeros(3)
+        self.force_contact_base_n = np.zeros(3)
         self.active = Gesture.NO_CONTACT
         self.flange_m = np.array(HANDOVER_M)
         self.outputs: list[ControllerOutputs] = []
@@ -61,15 +61,15 @@ class Rig:
     def step(self, events: Iterable[GestureEvent] = (), **overrides: Any) -> ControllerOutputs:
         """Run one cycle; ``overrides`` replace ControllerInputs fields for this cycle only."""
         held = self.held_mass_kg
-        if self.gripper_closed and self.object_in_gripper and "held_mass_kg" not in overrides:
+        if self.gripper_is_closed and self.object_in_gripper and "held_mass_kg" not in overrides:
             held = self.payload_kg
         fields: dict[str, Any] = dict(
             t_s=self.t_s,
-            raw_wrench_sensor=self.rng.normal(0.0, 0.1, 6) + np.array([0, 0, -10.0, 0, 0, 0]),
-            contact_force_base_n=self.force_base_n,
+            wrench_raw_sensor=self.rng.normal(0.0, 0.1, 6) + np.array([0, 0, -10.0, 0, 0, 0]),
+            force_contact_base_n=self.force_contact_base_n,
             held_mass_kg=held,
-            gripper_closed=self.gripper_closed,
-            gripper_open=not self.gripper_closed,
+            gripper_is_closed=self.gripper_is_closed,
+            gripper_is_open=not self.gripper_is_closed,
             motion_done=self.motion_left == 0,
             flange_position_base_m=self.flange_m,
             events=tuple(events),
@@ -83,8 +83,8 @@ class Rig:
         return out
 
     def _apply(self, out: ControllerOutputs) -> None:
-        self.gripper_closed = self.gripper_closed_cmd
-        self.gripper_closed_cmd = out.gripper_closed
+        self.gripper_is_closed = self.gripper_cmd_closed
+        self.gripper_cmd_closed = out.gripper_cmd_closed
         for motion in out.motions:
             if isinstance(motion, MoveTo | Resume):
                 self.motion_left = self.motion_cycles
@@ -104,12 +104,12 @@ class Rig:
         """Move the contact force linearly to ``target_n`` (base frame) over ``duration_s``, as
         a hand builds force (a change within one cycle is a sensor step, which the gate
         discounts); return the outputs of those cycles."""
-        start = self.force_base_n.copy()
+        start = self.force_contact_base_n.copy()
         target = np.asarray(target_n, dtype=float)
         n = max(1, int(round(duration_s / DT_S)))
         outs = []
         for k in range(1, n + 1):
-            self.force_base_n = start + (target - start) * (k / n)
+            self.force_contact_base_n = start + (target - start) * (k / n)
             outs.append(self.step(**overrides))
         return outs
 

@@ -56,7 +56,7 @@ def _play(rig: Rig, actions: list[tuple]) -> None:
             rig.run(action[1] * 0.002)
         elif kind == "force":
             # x is away from the base at the handover pose; the cap bounds the pull
-            rig.force_base_n = np.array([action[1], action[2], 0.0])
+            rig.force_contact_base_n = np.array([action[1], action[2], 0.0])
         elif kind == "load":
             rig.held_mass_kg = action[1]
             rig.object_in_gripper = False  # the script decides the held mass from now on
@@ -65,7 +65,7 @@ def _play(rig: Rig, actions: list[tuple]) -> None:
 
 
 def _never_opened(rig: Rig) -> bool:
-    return all(o.gripper_closed for o in rig.outputs[1:]) and not any(
+    return all(o.gripper_cmd_closed for o in rig.outputs[1:]) and not any(
         o.state == "releasing" for o in rig.outputs
     )
 
@@ -97,12 +97,12 @@ def test_a_grab_without_load_share_or_pull_never_releases(actions: list) -> None
 
 fault_inputs = st.sampled_from(
     [
-        {"raw_wrench_sensor": np.array([np.nan, 0, 0, 0, 0, 0])},
-        {"raw_wrench_sensor": np.array([0, 0, 49.0, 0, 0, 0])},
-        {"contact_force_base_n": np.array([45.0, 0, 0])},
+        {"wrench_raw_sensor": np.array([np.nan, 0, 0, 0, 0, 0])},
+        {"wrench_raw_sensor": np.array([0, 0, 49.0, 0, 0, 0])},
+        {"force_contact_base_n": np.array([45.0, 0, 0])},
         {"held_mass_kg": float("inf")},
         {"cycle_overrun": True},
-        {"raw_wrench_sensor": np.zeros(4)},
+        {"wrench_raw_sensor": np.zeros(4)},
     ]
 )
 
@@ -118,7 +118,7 @@ def test_after_a_fault_nothing_opens_the_gripper(before: list, after: list, faul
     _play(rig, before)
     if rig.last.done:
         return
-    closed_at_fault = rig.step(**fault).gripper_closed
+    closed_at_fault = rig.step(**fault).gripper_cmd_closed
     n = len(rig.outputs)
     assert rig.state == "fault"
     rig.run(0.002)  # the chart ignores everything from here on
@@ -127,7 +127,7 @@ def test_after_a_fault_nothing_opens_the_gripper(before: list, after: list, faul
     )
     later = rig.outputs[n - 1 :]
     assert all(o.state == "fault" and o.outcome == "fault" for o in later)
-    assert all(o.gripper_closed is closed_at_fault for o in later)
+    assert all(o.gripper_cmd_closed is closed_at_fault for o in later)
     assert closed_at_fault or rig.ctl.chart.object_released
 
 
@@ -146,7 +146,7 @@ def test_only_a_release_with_the_gates_verdict_enters_releasing(events: list) ->
         kwargs: dict[str, Any] = {"cue_direction_xy": (1.0, 0.0), "reason": "test"}
         if event == "release" and i % 2:
             kwargs["verdict"] = closed_verdict
-        was_closed = chart.gripper_closed_cmd
+        was_closed = chart.gripper_cmd_closed
         chart.send_at(event, float(i), **kwargs)
         assert chart.state_id != "releasing"
-        assert chart.gripper_closed_cmd or not was_closed
+        assert chart.gripper_cmd_closed or not was_closed

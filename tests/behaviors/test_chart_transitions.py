@@ -59,7 +59,7 @@ def send(chart: HandoverChart, event: str, t_s: float = 100.0, **kwargs: object)
 def test_starts_idle_with_the_gripper_open_and_no_commands() -> None:
     chart = HandoverChart(ControllerConfig(), HOME, HANDOVER)
     assert chart.state_id == "idle"
-    assert chart.gripper_closed_cmd is False
+    assert chart.gripper_cmd_closed is False
     assert chart.take_commands() == ((), None)
 
 
@@ -67,7 +67,7 @@ def test_start_closes_the_gripper_and_arms_the_acquire_deadline() -> None:
     chart = chart_in("idle")
     send(chart, "start", 2.0)
     assert chart.state_id == "acquire"
-    assert chart.gripper_closed_cmd is True
+    assert chart.gripper_cmd_closed is True
     assert chart.deadline == Deadline("acquire", "acquire_timeout", 2.0 + 3.0)
 
 
@@ -83,7 +83,7 @@ def test_acquire_timeout_is_a_fault_that_keeps_the_gripper_closed() -> None:
     chart = chart_in("acquire")
     motions, _ = send(chart, "acquire_timeout")
     assert chart.state_id == "fault" and chart.is_terminated
-    assert chart.gripper_closed_cmd is True
+    assert chart.gripper_cmd_closed is True
     assert chart.outcome == "fault" and chart.fault_reason == "acquire_timeout"
     assert isinstance(motions[-1], Stop)
 
@@ -125,7 +125,7 @@ def test_a_pause_whose_contact_never_clears_ends_in_a_safe_hold(moving: str, out
     # After a handover the retreat's gripper is empty: the object was given, not kept.
     assert chart.outcome == outcome
     assert motions == (Stop("safe hold: contact did not clear"),)
-    assert chart.gripper_closed_cmd is (moving == "transport")
+    assert chart.gripper_cmd_closed is (moving == "transport")
 
 
 def test_a_pause_that_clears_in_time_resumes_and_its_deadline_no_longer_applies() -> None:
@@ -156,7 +156,7 @@ def test_tap_moves_the_handover_pose_one_step_towards_the_tap() -> None:
     motions, _ = send(chart, "tap", cue_direction_xy=(0.0, -2.0))
     assert chart.state_id == "approach"
     assert motions == (MoveTo((0.6, -0.05, 0.3), "come closer (cue 1)"),)
-    assert chart.gripper_closed_cmd is True
+    assert chart.gripper_cmd_closed is True
 
 
 def test_taps_beyond_the_cue_limit_are_ignored() -> None:
@@ -192,7 +192,7 @@ def test_grab_engages_without_moving(source: str) -> None:
     motions, _ = send(chart, "grab")
     assert chart.state_id == "engaged"
     assert motions == ()
-    assert chart.gripper_closed_cmd is True
+    assert chart.gripper_cmd_closed is True
 
 
 def test_grab_while_moving_closer_stops_the_arm() -> None:
@@ -209,7 +209,7 @@ def test_grab_ended_waits_the_grace_time() -> None:
     assert chart.deadline is not None
     assert (chart.deadline.state, chart.deadline.event) == ("grab_lapsed", "grace_elapsed")
     assert chart.deadline.t_s == pytest.approx(50.2)
-    assert chart.gripper_closed_cmd is True
+    assert chart.gripper_cmd_closed is True
 
 
 @pytest.mark.parametrize("event", ["slip", "touch"])
@@ -217,7 +217,7 @@ def test_slip_or_touch_after_the_grab_keeps_holding(event: str) -> None:
     chart = chart_in("grab_lapsed")
     motions, _ = send(chart, event)
     assert chart.state_id == "slipping"
-    assert chart.gripper_closed_cmd is True and motions == ()
+    assert chart.gripper_cmd_closed is True and motions == ()
 
 
 def test_grace_elapsed_means_the_person_let_go() -> None:
@@ -230,7 +230,7 @@ def test_contact_ended_while_slipping_presents_again() -> None:
     chart = chart_in("slipping")
     send(chart, "contact_ended")
     assert chart.state_id == "present"
-    assert chart.gripper_closed_cmd is True
+    assert chart.gripper_cmd_closed is True
 
 
 @pytest.mark.parametrize("source", ["present", "approach"])
@@ -239,7 +239,7 @@ def test_present_timeout_retreats_with_the_object(source: str) -> None:
     motions, load = send(chart, "present_timeout")
     assert chart.state_id == "retreat"
     assert motions == (MoveTo(HOME, "retreat: no grab within the present timeout"),)
-    assert load is None and chart.gripper_closed_cmd is True
+    assert load is None and chart.gripper_cmd_closed is True
     send(chart, "arrived")
     assert chart.state_id == "done" and chart.outcome == "kept"
 
@@ -247,12 +247,12 @@ def test_present_timeout_retreats_with_the_object(source: str) -> None:
 def test_release_opens_the_gripper_only_on_the_gates_verdict() -> None:
     chart = chart_in("engaged")
     send(chart, "release", verdict=_verdict(False))
-    assert chart.state_id == "engaged" and chart.gripper_closed_cmd is True
+    assert chart.state_id == "engaged" and chart.gripper_cmd_closed is True
     send(chart, "release")
-    assert chart.state_id == "engaged" and chart.gripper_closed_cmd is True
+    assert chart.state_id == "engaged" and chart.gripper_cmd_closed is True
     send(chart, "release", 60.0, verdict=_verdict(True))
     assert chart.state_id == "releasing"
-    assert chart.gripper_closed_cmd is False
+    assert chart.gripper_cmd_closed is False
     assert chart.deadline == Deadline("releasing", "release_timeout", 61.5)
 
 
@@ -262,7 +262,7 @@ def test_opened_or_timed_out_release_verifies_the_load(event: str) -> None:
     send(chart, event, 70.0)
     assert chart.state_id == "verify"
     assert chart.deadline == Deadline("verify", "load_remains", 71.0)
-    assert chart.gripper_closed_cmd is False
+    assert chart.gripper_cmd_closed is False
 
 
 def test_load_left_retreats_empty_handed_and_ends_released() -> None:
@@ -279,7 +279,7 @@ def test_load_remains_closes_again_and_presents() -> None:
     chart = chart_in("verify")
     send(chart, "load_remains", 80.0)
     assert chart.state_id == "regrasp"
-    assert chart.gripper_closed_cmd is True
+    assert chart.gripper_cmd_closed is True
     assert chart.deadline == Deadline("regrasp", "regrasp_timeout", 81.5)
     send(chart, "gripper_closed")
     assert chart.state_id == "present"
@@ -288,20 +288,20 @@ def test_load_remains_closes_again_and_presents() -> None:
 def test_regrasp_timeout_is_a_fault_with_the_gripper_closed() -> None:
     chart = chart_in("regrasp")
     send(chart, "regrasp_timeout")
-    assert chart.state_id == "fault" and chart.gripper_closed_cmd is True
+    assert chart.state_id == "fault" and chart.gripper_cmd_closed is True
 
 
 @pytest.mark.parametrize("state", sorted(PATHS))
 def test_fault_from_any_state_stops_and_never_opens(state: str) -> None:
     chart = chart_in(state)
     released = chart.object_released
-    before = chart.gripper_closed_cmd
+    before = chart.gripper_cmd_closed
     motions, _ = send(chart, "fault_detected", reason="non_finite: raw wrench")
     assert chart.state_id == "fault" and chart.is_terminated
     assert chart.outcome == "fault" and chart.fault_reason == "non_finite: raw wrench"
     assert motions == (Stop("fault: non_finite: raw wrench"),)
-    assert chart.gripper_closed_cmd is (True if not released else before)
-    assert not (before and not chart.gripper_closed_cmd)
+    assert chart.gripper_cmd_closed is (True if not released else before)
+    assert not (before and not chart.gripper_cmd_closed)
 
 
 class FailingCueChart(HandoverChart):
@@ -318,7 +318,7 @@ def test_an_exception_in_an_action_routes_error_execution_to_fault() -> None:
     chart.send_at("tap", 10.0, cue_direction_xy=(1.0, 0.0))
     assert chart.state_id == "fault"
     assert chart.fault_reason == "exception: RuntimeError('IK exploded')"
-    assert chart.gripper_closed_cmd is True
+    assert chart.gripper_cmd_closed is True
 
 
 def test_an_invalid_cue_direction_faults_instead_of_moving() -> None:
@@ -345,10 +345,10 @@ def test_final_states_ignore_every_event(final: str) -> None:
         send(chart, "bump")
     else:
         send(chart, "fault_detected", reason="x")
-    closed = chart.gripper_closed_cmd
+    closed = chart.gripper_cmd_closed
     for event in ("start", "grab", "release", "fault_detected", "load_remains"):
         send(chart, event, verdict=_verdict(True))
-    assert chart.state_id == final and chart.gripper_closed_cmd is closed
+    assert chart.state_id == final and chart.gripper_cmd_closed is closed
 
 
 def test_bad_positions_are_refused() -> None:
@@ -362,5 +362,5 @@ def test_grab_ended_while_opening_verifies_at_once() -> None:
     chart = chart_in("releasing")
     send(chart, "grab_ended", 90.0)
     assert chart.state_id == "verify"
-    assert chart.gripper_closed_cmd is False
+    assert chart.gripper_cmd_closed is False
     assert chart.deadline == Deadline("verify", "load_remains", 91.0)

@@ -18,7 +18,7 @@ def test_first_step_starts_and_closes_the_gripper(make_rig: type[Rig]) -> None:
     rig = make_rig()
     out = rig.step()
     assert out.events_sent == ("start",)
-    assert out.state == "acquire" and out.gripper_closed is True
+    assert out.state == "acquire" and out.gripper_cmd_closed is True
     assert out.outcome is None and out.done is False
 
 
@@ -46,7 +46,7 @@ def test_an_empty_grasp_times_out_into_a_fault(make_rig: type[Rig]) -> None:
     rig.object_in_gripper = False
     out = rig.run_until("fault", max_s=3.5)
     assert out.t_s == pytest.approx(3.0)
-    assert out.fault_reason == "acquire_timeout" and out.gripper_closed is True
+    assert out.fault_reason == "acquire_timeout" and out.gripper_cmd_closed is True
 
 
 def test_a_mass_far_from_the_identified_payload_is_not_a_grasp(make_rig: type[Rig]) -> None:
@@ -88,22 +88,22 @@ def test_a_transport_held_for_a_contact_that_never_ends_stops_in_a_safe_hold(
     out = rig.run_until("safe_hold", max_s=3.0)
     assert out.t_s - paused.t_s == pytest.approx(2.0, abs=1e-9)
     assert out.done and out.outcome == "kept"
-    assert out.gripper_closed is True and out.motion == Stop("safe hold: contact did not clear")
+    assert out.gripper_cmd_closed is True and out.motion == Stop("safe hold: contact did not clear")
 
 
 def test_force_above_the_bump_level_is_a_bump(make_rig: type[Rig]) -> None:
     rig = make_rig(motion_cycles=2000)
     rig.run_until("transport")
-    rig.force_base_n = np.array([0.0, 0.0, 7.9])
+    rig.force_contact_base_n = np.array([0.0, 0.0, 7.9])
     rig.run(0.1)
     assert rig.state == "transport"
-    rig.force_base_n = np.array([0.0, 0.0, 8.1])
+    rig.force_contact_base_n = np.array([0.0, 0.0, 8.1])
     out = rig.step()
     assert out.state == "transport_paused"
-    rig.force_base_n = np.array([0.0, 0.0, 3.5])  # below the bump level, above clear
+    rig.force_contact_base_n = np.array([0.0, 0.0, 3.5])  # below the bump level, above clear
     rig.run(1.0)
     assert rig.state == "transport_paused"
-    rig.force_base_n = np.zeros(3)
+    rig.force_contact_base_n = np.zeros(3)
     rig.run_until("transport", max_s=0.6)
 
 
@@ -127,7 +127,7 @@ def test_three_bumps_in_transport_abort_to_a_safe_hold(make_rig: type[Rig]) -> N
         rig.run_until("transport")
     out = rig.onset(Gesture.TAP)
     assert out.state == "safe_hold" and out.done and out.outcome == "kept"
-    assert out.gripper_closed is True and isinstance(out.motion, Stop)
+    assert out.gripper_cmd_closed is True and isinstance(out.motion, Stop)
 
 
 def test_present_rezeroes_once_when_still_and_untouched(make_rig: type[Rig]) -> None:
@@ -136,9 +136,9 @@ def test_present_rezeroes_once_when_still_and_untouched(make_rig: type[Rig]) -> 
     rig.active = Gesture.TOUCH
     assert not any(o.rezero_bias for o in rig.run(1.0))
     rig.active = Gesture.NO_CONTACT
-    rig.force_base_n = np.array([0.0, 0.0, 2.5])
+    rig.force_contact_base_n = np.array([0.0, 0.0, 2.5])
     assert not any(o.rezero_bias for o in rig.run(0.5))
-    rig.force_base_n = np.zeros(3)
+    rig.force_contact_base_n = np.zeros(3)
     outs = rig.run(1.0)
     assert [o.rezero_bias for o in outs].count(True) == 1
     assert outs[0].rezero_bias  # settle time already passed
@@ -155,9 +155,9 @@ def test_a_tap_moves_the_pose_towards_where_it_came_from(make_rig: type[Rig]) ->
     rig = make_rig()
     rig.to_present()
     rig.onset(Gesture.TAP)
-    rig.force_base_n = np.array([0.0, -2.0, 0.0])  # pushed towards -y: the person is at +y
+    rig.force_contact_base_n = np.array([0.0, -2.0, 0.0])  # pushed towards -y: the person is at +y
     rig.step()
-    rig.force_base_n = np.zeros(3)
+    rig.force_contact_base_n = np.zeros(3)
     out = rig.offset(Gesture.TAP)
     assert out.state == "approach"
     assert out.motions == (MoveTo((0.6, 0.05, 0.3), "come closer (cue 1)"),)
@@ -218,7 +218,7 @@ def test_pull_releases_after_the_dwell_time(make_rig: type[Rig]) -> None:
     start = next(o.t_s for o in outs if o.gate is not None and o.gate.pull_reached)
     out = outs[-1]
     assert out.t_s - start == pytest.approx(ControllerConfig().gate.dwell_s, abs=1e-9)
-    assert out.gripper_closed is False
+    assert out.gripper_cmd_closed is False
     assert out.gate is not None and out.gate.pull_reached and out.gate.release
 
 
@@ -232,7 +232,7 @@ def test_a_push_from_below_that_lifts_the_object_does_not_release(make_rig: type
     outs = []
     n = 25  # 50 ms
     for k in range(1, n + 1):
-        rig.force_base_n = np.array([-3.0, 0.0, 3.0]) * (k / n)
+        rig.force_contact_base_n = np.array([-3.0, 0.0, 3.0]) * (k / n)
         outs.append(rig.step(held_mass_kg=PAYLOAD_KG - 3.0 / 9.81 * k / n))
     outs += rig.run(1.0, held_mass_kg=lifted_kg)
     assert {o.state for o in outs} == {"engaged"}
@@ -395,10 +395,10 @@ def test_a_grab_lost_for_less_than_the_grace_time_keeps_its_onset(make_rig: type
 def test_pull_towards_the_robot_does_not_release(make_rig: type[Rig]) -> None:
     rig = make_rig()
     rig.to_engaged()
-    rig.force_base_n = np.array([-6.0, 0.0, 0.0])
+    rig.force_contact_base_n = np.array([-6.0, 0.0, 0.0])
     outs = rig.run(1.0)
     assert {o.state for o in outs} == {"engaged"}
-    assert all(o.gripper_closed for o in outs)
+    assert all(o.gripper_cmd_closed for o in outs)
 
 
 def test_load_share_releases(make_rig: type[Rig]) -> None:
@@ -424,7 +424,7 @@ def test_force_without_an_active_grab_never_releases(make_rig: type[Rig]) -> Non
     rig = make_rig()
     rig.to_engaged()
     rig.active = Gesture.SLIP  # the detector's state says slip though no event came
-    outs = rig.run(1.0, held_mass_kg=0.0, contact_force_base_n=np.array([6.0, 0.0, 0.0]))
+    outs = rig.run(1.0, held_mass_kg=0.0, force_contact_base_n=np.array([6.0, 0.0, 0.0]))
     assert {o.state for o in outs} == {"engaged"}
     assert all(o.gate is not None and not o.gate.grab_held for o in outs)
 
@@ -453,9 +453,9 @@ def test_slip_after_the_grab_keeps_holding_until_contact_ends(make_rig: type[Rig
     out = rig.revise(Gesture.GRAB, Gesture.SLIP)
     assert out.events_sent == ("grab_ended", "slip")
     assert out.state == "slipping"
-    outs = rig.run(1.0, held_mass_kg=0.0, contact_force_base_n=np.array([6.0, 0.0, 0.0]))
+    outs = rig.run(1.0, held_mass_kg=0.0, force_contact_base_n=np.array([6.0, 0.0, 0.0]))
     assert {o.state for o in outs} == {"slipping"}
-    assert all(o.gripper_closed for o in outs)
+    assert all(o.gripper_cmd_closed for o in outs)
     out = rig.offset(Gesture.SLIP)
     assert out.state == "present"
 
@@ -475,7 +475,7 @@ def test_no_grab_within_the_present_timeout_retreats_and_keeps(make_rig: type[Ri
     assert out.t_s - entered == pytest.approx(20.0, abs=0.003)
     assert out.motions == (MoveTo(HOME_M, "retreat: no grab within the present timeout"),)
     out = rig.run_until("done")
-    assert out.outcome == "kept" and out.gripper_closed is True
+    assert out.outcome == "kept" and out.gripper_cmd_closed is True
 
 
 def _release(rig: Rig) -> None:
@@ -492,7 +492,7 @@ def test_person_takes_the_object_released_and_retreat(make_rig: type[Rig]) -> No
     assert out.load_changed == "gripper_only"
     assert out.motions == (MoveTo(HOME_M, "retreat: object handed over"),)
     out = rig.run_until("done")
-    assert out.outcome == "released" and out.done and out.gripper_closed is False
+    assert out.outcome == "released" and out.done and out.gripper_cmd_closed is False
 
 
 def test_payload_still_held_after_opening_closes_again(make_rig: type[Rig]) -> None:
@@ -501,9 +501,9 @@ def test_payload_still_held_after_opening_closes_again(make_rig: type[Rig]) -> N
     rig.active = Gesture.NO_CONTACT
     rig.run_until("verify", max_s=1.0, held_mass_kg=PAYLOAD_KG)
     out = rig.run_until("regrasp", max_s=1.0, held_mass_kg=PAYLOAD_KG)
-    assert out.gripper_closed is True
+    assert out.gripper_cmd_closed is True
     out = rig.run_until("present", max_s=1.0)
-    assert out.gripper_closed is True and out.outcome is None
+    assert out.gripper_cmd_closed is True and out.outcome is None
 
 
 def test_an_undecided_load_closes_again_at_the_verify_deadline(make_rig: type[Rig]) -> None:
@@ -546,7 +546,7 @@ def test_still_grabbing_after_a_regrasp_engages_again(make_rig: type[Rig]) -> No
     rig.run_until("regrasp", max_s=1.0, held_mass_kg=PAYLOAD_KG)
     assert rig.active is Gesture.GRAB  # no new onset: the detector still says grab
     out = rig.run_until("engaged", max_s=1.0)
-    assert out.gripper_closed is True
+    assert out.gripper_cmd_closed is True
     assert "present" in [o.state for o in rig.outputs[-3:]]
 
 
@@ -554,7 +554,7 @@ def test_a_person_who_lets_go_while_it_opens_is_verified_at_once(make_rig: type[
     rig = make_rig()
     _release(rig)
     out = rig.offset(Gesture.GRAB)
-    assert out.state == "verify" and out.gripper_closed is False
+    assert out.state == "verify" and out.gripper_cmd_closed is False
 
 
 def test_the_load_is_judged_only_once_the_gripper_is_fully_open(make_rig: type[Rig]) -> None:
@@ -563,9 +563,9 @@ def test_the_load_is_judged_only_once_the_gripper_is_fully_open(make_rig: type[R
     rig = make_rig()
     _release(rig)
     rig.active = Gesture.NO_CONTACT
-    out = rig.step([GestureEvent(rig.t_s, "offset", Gesture.GRAB)], gripper_open=False)
+    out = rig.step([GestureEvent(rig.t_s, "offset", Gesture.GRAB)], gripper_is_open=False)
     assert out.state == "verify"
-    outs = rig.run(0.3, gripper_open=False, held_mass_kg=PAYLOAD_KG)
+    outs = rig.run(0.3, gripper_is_open=False, held_mass_kg=PAYLOAD_KG)
     assert {o.state for o in outs} == {"verify"}
     rig.object_in_gripper = False
     out = rig.run_until("retreat", max_s=1.0, held_mass_kg=0.0)
@@ -577,10 +577,12 @@ def test_a_sensor_step_during_a_grab_is_no_pull_but_a_hands_pull_on_top_is(
 ) -> None:
     rig = make_rig()
     rig.to_engaged()
-    rig.force_base_n = np.array([5.0, 0.0, 0.0])  # a 5 N bias jump along the pull, in one cycle
+    rig.force_contact_base_n = np.array(
+        [5.0, 0.0, 0.0]
+    )  # a 5 N bias jump along the pull, in one cycle
     outs = rig.run(1.0)
     assert {o.state for o in outs} == {"engaged"}
-    assert all(o.gripper_closed for o in outs)
+    assert all(o.gripper_cmd_closed for o in outs)
     assert outs[-1].gate is not None and outs[-1].gate.pull_n == pytest.approx(0.0)
     rig.ramp_force([8.5, 0.0, 0.0])  # the person pulls 3.5 N, built over 50 ms
     out = rig.run_until("releasing", max_s=0.5)
@@ -591,5 +593,5 @@ def test_without_the_step_guard_a_sensor_step_reads_as_a_pull(make_rig: type[Rig
     gate = replace(ControllerConfig().gate, sensor_step_k=0.0)
     rig = make_rig(replace(ControllerConfig(), gate=gate))
     rig.to_engaged()
-    rig.force_base_n = np.array([5.0, 0.0, 0.0])
+    rig.force_contact_base_n = np.array([5.0, 0.0, 0.0])
     assert rig.run_until("releasing", max_s=0.5).gate.pull_n == pytest.approx(5.0)

@@ -15,19 +15,19 @@ NAN = float("nan")
 def _assert_faulted(out, kind: str) -> None:
     assert out.state == "fault" and out.done and out.outcome == "fault"
     assert out.fault_reason is not None and out.fault_reason.startswith(kind)
-    assert out.gripper_closed is True
+    assert out.gripper_cmd_closed is True
     assert isinstance(out.motion, Stop)
 
 
 @pytest.mark.parametrize(
     ("override", "kind"),
     [
-        ({"raw_wrench_sensor": np.array([0, 0, NAN, 0, 0, 0])}, "non_finite"),
-        ({"contact_force_base_n": np.array([np.inf, 0, 0])}, "non_finite"),
+        ({"wrench_raw_sensor": np.array([0, 0, NAN, 0, 0, 0])}, "non_finite"),
+        ({"force_contact_base_n": np.array([np.inf, 0, 0])}, "non_finite"),
         ({"held_mass_kg": NAN}, "non_finite"),
-        ({"raw_wrench_sensor": np.array([0, 0, -48.0, 0, 0, 0])}, "saturated"),
-        ({"raw_wrench_sensor": np.array([0, 0, -10, 0, 9.6, 0])}, "saturated"),
-        ({"contact_force_base_n": np.array([30.0, 30.0, 0])}, "force_limit"),
+        ({"wrench_raw_sensor": np.array([0, 0, -48.0, 0, 0, 0])}, "saturated"),
+        ({"wrench_raw_sensor": np.array([0, 0, -10, 0, 9.6, 0])}, "saturated"),
+        ({"force_contact_base_n": np.array([30.0, 30.0, 0])}, "force_limit"),
         ({"cycle_overrun": True}, "overrun"),
     ],
 )
@@ -46,15 +46,15 @@ def test_each_rule_faults_in_every_phase(
     out = rig.step(**override)
     _assert_faulted(out, kind)
     later = rig.run(0.5)
-    assert all(o.state == "fault" and o.gripper_closed and o.motions == () for o in later)
+    assert all(o.state == "fault" and o.gripper_cmd_closed and o.motions == () for o in later)
 
 
 def test_a_fault_during_opening_closes_the_gripper_again(make_rig: type[Rig]) -> None:
     rig = make_rig()
     rig.to_engaged()
-    assert rig.run_until("releasing", max_s=0.5, held_mass_kg=0.2).gripper_closed is False
+    assert rig.run_until("releasing", max_s=0.5, held_mass_kg=0.2).gripper_cmd_closed is False
     out = rig.step(cycle_overrun=True)
-    assert out.gripper_closed is True
+    assert out.gripper_cmd_closed is True
 
 
 def test_a_fault_after_the_handover_leaves_the_empty_gripper_open(make_rig: type[Rig]) -> None:
@@ -64,16 +64,16 @@ def test_a_fault_after_the_handover_leaves_the_empty_gripper_open(make_rig: type
     rig.object_in_gripper = False
     rig.run_until("retreat", max_s=1.0)
     out = rig.step(cycle_overrun=True)
-    assert out.state == "fault" and out.gripper_closed is False  # not re-closed on nothing
+    assert out.state == "fault" and out.gripper_cmd_closed is False  # not re-closed on nothing
 
 
 def test_a_reading_frozen_for_more_than_ten_cycles_faults(make_rig: type[Rig]) -> None:
     rig = make_rig()
     rig.to_present()
     frozen = np.array([0.1, 0.2, -10.0, 0.0, 0.01, 0.0])
-    outs = [rig.step(raw_wrench_sensor=frozen) for _ in range(11)]  # 10 repeats
+    outs = [rig.step(wrench_raw_sensor=frozen) for _ in range(11)]  # 10 repeats
     assert all(o.state == "present" for o in outs)
-    _assert_faulted(rig.step(raw_wrench_sensor=frozen), "frozen")
+    _assert_faulted(rig.step(wrench_raw_sensor=frozen), "frozen")
 
 
 def test_overruns_may_be_allowed_in_a_row(make_rig: type[Rig]) -> None:
@@ -92,8 +92,8 @@ def test_overruns_may_be_allowed_in_a_row(make_rig: type[Rig]) -> None:
 @pytest.mark.parametrize(
     "override",
     [
-        {"raw_wrench_sensor": np.zeros(5)},
-        {"contact_force_base_n": "heavy"},
+        {"wrench_raw_sensor": np.zeros(5)},
+        {"force_contact_base_n": "heavy"},
         {"t_s": NAN},
         {"flange_position_base_m": None},
     ],
@@ -123,11 +123,11 @@ def test_if_the_chart_itself_fails_the_fault_is_latched(
         raise RuntimeError("chart unavailable")
 
     monkeypatch.setattr(rig.ctl.chart, "send_at", broken)
-    out = rig.step(raw_wrench_sensor=np.full(6, NAN))
+    out = rig.step(wrench_raw_sensor=np.full(6, NAN))
     _assert_faulted(out, "non_finite")
     assert "chart unavailable" in (out.fault_reason or "")
     later = rig.run(0.1)
-    assert all(o.state == "fault" and o.gripper_closed and o.motions == () for o in later)
+    assert all(o.state == "fault" and o.gripper_cmd_closed and o.motions == () for o in later)
 
 
 def test_a_fault_reported_by_the_loop_stops_and_holds(make_rig: type[Rig]) -> None:

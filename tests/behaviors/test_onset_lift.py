@@ -134,7 +134,7 @@ def test_a_grip_whose_wobble_reads_as_the_whole_weight_does_not_release(make_rig
     grab_with(rig, 0.75)  # share 0.72 at the onset, before any take
     outs = rig.run(1.0, **light(1.09))  # the wobble turns further up: share 1, 1.09 N
     assert {o.state for o in outs} == {"engaged"}
-    assert all(o.gripper_closed for o in outs)
+    assert all(o.gripper_cmd_closed for o in outs)
     last = outs[-1].gate
     assert last is not None and last.load_share == 1.0
     assert last.lift_n == pytest.approx(1.09 - 0.75)
@@ -163,7 +163,7 @@ def test_a_pull_still_releases_whatever_the_onset(make_rig) -> None:
     rig = light_rig(make_rig)
     rig.to_present()
     grab_with(rig, 0.75)
-    rig.ramp_force(rig.force_base_n + [3.5, 0.0, 0.0], **light(0.75))  # away from the base
+    rig.ramp_force(rig.force_contact_base_n + [3.5, 0.0, 0.0], **light(0.75))  # away from the base
     out = rig.run_until("releasing", max_s=0.5, **light(0.75))
     assert out.gate is not None and out.gate.pull_reached
 

@@ -53,7 +53,7 @@ def _rest_mean_force(
         sim.sync()
         s = sim.read()
         c = compensator.update(s.q_rad, s.dq_rad_s, np.zeros(6), s.wrench_sensor, contact_free)
-        forces.append(c.wrench_sensor[:3])
+        forces.append(c.wrench_contact_sensor[:3])
     return np.mean(forces, axis=0)
 
 
@@ -81,7 +81,9 @@ def _motion_residuals(sim: SimUR5e, compensator: WristCompensator, goal: np.ndar
         sim.sync()
         s = sim.read()
         ddq = estimator.update(s.dq_rad_s)
-        forces.append(compensator.update(s.q_rad, s.dq_rad_s, ddq, s.wrench_sensor).wrench_sensor)
+        forces.append(
+            compensator.update(s.q_rad, s.dq_rad_s, ddq, s.wrench_sensor).wrench_contact_sensor
+        )
     return np.asarray(forces)[:, :3]
 
 
@@ -122,7 +124,7 @@ def test_contact_wrench_is_what_the_person_applies(
         s = sim.read()
         wrenches.append(compensator.update(s.q_rad, s.dq_rad_s, np.zeros(6), s.wrench_sensor))
     sim.clear_contact()
-    sensor = np.mean([w.wrench_sensor for w in wrenches], axis=0)
+    sensor = np.mean([w.wrench_contact_sensor for w in wrenches], axis=0)
     base = np.mean([w.wrench_base for w in wrenches], axis=0)
     np.testing.assert_allclose(sensor[:3], force_sensor, atol=0.3)
     np.testing.assert_allclose(sensor[3:], np.cross(point_sensor, force_sensor), atol=0.05)
@@ -154,7 +156,7 @@ def test_rezero_folds_a_bias_step_into_the_bias(model: UR5eModel) -> None:
 def test_a_nan_reading_never_reaches_the_bias(model: UR5eModel) -> None:
     compensator = WristCompensator(model, np.ones(6), ROBOTIQ_2F85)
     contact = compensator.update(Q_HOME, np.zeros(6), np.zeros(6), np.full(6, np.nan), True)
-    assert np.all(np.isnan(contact.wrench_sensor))
+    assert np.all(np.isnan(contact.wrench_contact_sensor))
     np.testing.assert_array_equal(compensator.bias, np.ones(6))
     with pytest.raises(ParameterError, match="rezero"):
         compensator.rezero()  # nothing valid in the window

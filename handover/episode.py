@@ -41,7 +41,7 @@ from handover.loop import (
 from handover.record.cycle import CycleRecord
 from handover.world.outcome import judge_outcome
 from handover.world.person import SimulatedPerson
-from handover.world.scenario import FaultSpec, Phase, Scenario
+from handover.world.scenario import FaultSpec, Phase, Scenario, away_from_robot
 from handover.world.sim_params import load_sim_params
 from perception.detector import GestureDetector
 from robot.backend import Backend
@@ -57,6 +57,8 @@ HOME_SEED_RAD = np.array([3.324, -1.646, 2.294, -2.219, -1.571, -1.389])
 ZERO_CYCLES = 100
 #: Cycles the episode runs on after the controller finishes (the log shows the end state).
 TAIL_CYCLES = 50
+#: The simulated object is a uniform solid cube of this side, for its inertia [m].
+PAYLOAD_CUBE_SIDE_M = 0.08
 #: The scenario phase (a person's timeline starts from it) the chart enters with each state.
 _PHASE_OF_STATE: dict[ChartState, Phase] = {
     ChartState.TRANSPORT: "transport",
@@ -88,10 +90,9 @@ def load_controller_config(path: Path | None) -> ControllerConfig:
 
 def payload_truth(scenario: Scenario) -> InertialParams:
     """The simulated object's inertial parameters: the scenario's mass and COM, a solid cube
-    of 8 cm for the inertia."""
-    m = scenario.payload.mass_kg
-    i = m * 0.08**2 / 6.0
-    return InertialParams(m, scenario.payload.com_m, (i, i, i, 0.0, 0.0, 0.0))
+    (:data:`PAYLOAD_CUBE_SIDE_M`) for the inertia."""
+    payload = scenario.payload
+    return InertialParams.solid_cube(payload.mass_kg, payload.com_m, PAYLOAD_CUBE_SIDE_M)
 
 
 class _FaultSchedule:
@@ -276,8 +277,7 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
     rotation = rotation_from_rpy(scenario.handover.orientation_rpy)
     q_home = solve_ik(model, pin.SE3(rotation, np.array(HOME_POSITION_M)), HOME_SEED_RAD)
     sim = SimUR5e(params, payload_truth(scenario), sim_rng, q_home)
-    handover_xy = np.array(scenario.handover.position_m[:2])
-    away = np.r_[handover_xy / np.linalg.norm(handover_xy), 0.0]
+    away = away_from_robot(scenario.handover.position_m, "handover.position_m")
     person = SimulatedPerson(scenario.taker, person_rng, scenario.payload.mass_kg, away)
     world = SimWorld(sim, model, person, _FaultSchedule(scenario.faults))
     loop = build_loop(sim, model, config, scenario.handover.position_m, rotation)

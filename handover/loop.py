@@ -104,14 +104,10 @@ def grasped_object_from_residual(
     return GraspEstimate(float(mass_kg), (float(com[0]), float(com[1]), float(com[2])))
 
 
-def object_inertia(mass_kg: float, com_m: tuple[float, float, float]) -> InertialParams:
-    """A plausible inertia for an identified object: a solid 8 cm cube of that mass.
-
-    The static identification does not observe inertia; at the slow speeds used near people
-    its rotational term is far below the sensor's noise (a 1 kg cube: 1e-3 kg m^2).
-    """
-    i = mass_kg * 0.08**2 / 6.0
-    return InertialParams(mass_kg, com_m, (i, i, i, 0.0, 0.0, 0.0))
+#: The side of the solid cube whose inertia the loop assumes for an identified object [m].
+#: The static identification does not observe inertia; at the slow speeds used near people
+#: its rotational term is far below the sensor's noise (a 1 kg cube: 1e-3 kg m^2).
+OBJECT_CUBE_SIDE_M = 0.08
 
 
 class HandoverLoop:
@@ -304,7 +300,8 @@ class HandoverLoop:
             self.grasp = grasped_object_from_residual(
                 self._grasp_mean, gravity_sensor, mass, self._com_prior
             )
-            load = self.tool.combined(object_inertia(mass, self.grasp.com_m))
+            obj = InertialParams.solid_cube(mass, self.grasp.com_m, OBJECT_CUBE_SIDE_M)
+            load = self.tool.combined(obj)
             self.compensator.set_load(load)
             self.held.set_load_mass(load.mass_kg)
             self.detector.reset(baseline_n=NO_CONTACT_N)  # the new model: zero contact at rest

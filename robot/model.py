@@ -146,6 +146,15 @@ class InertialParams:
         return np.asarray(self.to_pin().toDynamicParameters(), dtype=float).copy()
 
     @classmethod
+    def solid_cube(
+        cls, mass_kg: float, com_m: tuple[float, float, float], side_m: float
+    ) -> InertialParams:
+        """A uniform solid cube of ``mass_kg`` and side ``side_m`` [m] centred on ``com_m``
+        (flange frame): ``m s^2 / 6`` about each axis through its centre [kg m^2]."""
+        i = mass_kg * side_m**2 / 6.0
+        return cls(mass_kg, com_m, (i, i, i, 0.0, 0.0, 0.0))
+
+    @classmethod
     def from_pin(cls, inertia: pin.Inertia) -> InertialParams:
         """Parameters of a ``pin.Inertia`` expressed in the flange frame."""
         mass = float(inertia.mass)

@@ -25,7 +25,7 @@ from typing import Any, Literal
 import numpy as np
 
 from handover.config import SIM_CONFIGS, FieldError, from_mapping, load_dataclass, to_toml_value
-from handover.world.scenario import Scenario, check_timeline
+from handover.world.scenario import Scenario, away_from_robot, check_timeline
 
 #: The shipped population.
 DEFAULT_POPULATION = SIM_CONFIGS / "takers.toml"
@@ -113,6 +113,7 @@ class EpisodeShape:
             raise FieldError(
                 "handover_position_m", self.handover_position_m, "expected 0.2-0.8 m from base"
             )
+        away_from_robot(self.handover_position_m, "handover_position_m")
 
 
 @dataclass(frozen=True)
@@ -321,8 +322,7 @@ def sample_mapping(population: Population, index: int, seed: int) -> dict[str, A
     rng = np.random.default_rng([seed, index])
     pop = population
     shape = pop.episode
-    away = np.r_[np.asarray(shape.handover_position_m[:2]), 0.0]
-    away /= np.linalg.norm(away)
+    away = away_from_robot(shape.handover_position_m, "handover_position_m")
     across = np.cross([0.0, 0.0, 1.0], away)
 
     payload = {

@@ -13,6 +13,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
+
+from behaviors.commands import Outcome
+from behaviors.release_gate import away_direction_xy
 from handover.config import SIM_CONFIGS, FieldError, from_mapping, load_toml
 from handover.errors import ConfigError
 
@@ -21,7 +25,6 @@ ActionGesture = Literal[
     "tap", "touch", "slip", "grab", "pull", "take_load", "let_go", "bump", "no_show"
 ]
 FaultKind = Literal["nan", "stale", "saturate", "spike", "bias_jump", "dropout"]
-Outcome = Literal["released", "kept", "fault"]
 
 #: Fields each gesture requires, and fields it accepts (besides phase, at_s, gesture).
 _REQUIRED: dict[str, tuple[str, ...]] = {
@@ -78,6 +81,17 @@ class HandoverSpec:
                 self.position_m,
                 f"distance {reach:.2f} m from the base, expected 0.2-0.8",
             )
+        away_from_robot(self.position_m, "position_m")
+
+
+def away_from_robot(position_base_m: tuple[float, float, float], name: str) -> np.ndarray:
+    """The unit horizontal direction (3,) [m/m, z = 0, base frame] from the robot's base to
+    ``position_base_m``: where a person taking the object there stands and pulls. Raises
+    FieldError (``name``) for a position right above or below the base, which has none."""
+    away_xy = away_direction_xy(np.asarray(position_base_m, dtype=float), None)
+    if away_xy is None:
+        raise FieldError(name, position_base_m, "expected a position off the base's vertical")
+    return np.r_[away_xy, 0.0]
 
 
 @dataclass(frozen=True)
@@ -176,7 +190,7 @@ class Scenario:
     name: str
     seed: int
     time_limit_s: float
-    expect: Outcome
+    expect: Outcome  # the chart's outcome a correct controller reaches
     payload: PayloadSpec
     handover: HandoverSpec
     sensor: SensorOverrides = SensorOverrides()

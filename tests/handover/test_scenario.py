@@ -130,6 +130,8 @@ def test_schema_errors_name_the_field(tmp_path: Path, extra: str, field: str, re
         ("mass_kg = 0.5", "mass_kg = 9.0", "payload.mass_kg"),
         ("position_m = [0.45, -0.35, 0.35]", "position_m = [2.0, 0.0, 0.3]", "handover.position_m"),
         ("position_m = [0.45, -0.35, 0.35]", "position_m = [0.45, 0.35]", "handover.position_m"),
+        # right above the base: no direction away from the robot for the person to stand in
+        ("position_m = [0.45, -0.35, 0.35]", "position_m = [0.0, 0.0, 0.5]", "handover.position_m"),
         ("time_limit_s = 20.0", "time_limit_s = 0.1", "time_limit_s"),
         ('name = "t"\n', "", "name"),
     ],

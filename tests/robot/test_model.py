@@ -101,6 +101,13 @@ def test_inertial_params_round_trip_through_pinocchio_vector() -> None:
     assert np.allclose(v, pin.Inertia.FromDynamicParameters(v).toDynamicParameters())
 
 
+def test_a_solid_cube_has_pinocchios_box_inertia() -> None:
+    cube = InertialParams.solid_cube(1.5, (0.01, 0.0, 0.06), 0.08)
+    box = pin.Inertia.FromBox(1.5, 0.08, 0.08, 0.08)
+    np.testing.assert_allclose(cube.to_pin().inertia, box.inertia, rtol=1e-12)
+    assert cube.com_m == (0.01, 0.0, 0.06)
+
+
 def test_combined_mass_and_centre_of_mass() -> None:
     a = InertialParams(1.0, (0.0, 0.0, 0.1))
     b = InertialParams(3.0, (0.0, 0.0, 0.2))

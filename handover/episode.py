@@ -32,7 +32,7 @@ from behaviors.states import ChartState
 from handover.clock import LoopClock, SimClock
 from handover.config import SIM_CONFIGS, load_dataclass
 from handover.loop import (
-    NO_CONTACT_N,
+    Compensator,
     HandoverLoop,
     frozen_heap,
     gesture_event_dict,
@@ -40,7 +40,7 @@ from handover.loop import (
 )
 from handover.record.cycle import CycleRecord
 from handover.world.outcome import judge_outcome
-from handover.world.person import SimulatedPerson
+from handover.world.person import PersonTruth, SimulatedPerson
 from handover.world.scenario import FaultSpec, Phase, Scenario, away_from_robot
 from handover.world.sim_params import load_sim_params
 from perception.detector import GestureDetector
@@ -123,10 +123,17 @@ def episode_rngs(scenario: Scenario) -> tuple[np.random.Generator, np.random.Gen
     return sim_rng, person_rng
 
 
-class CycleHook(Protocol):
-    """What acts on each cycle's record after the controller ran (the simulated world)."""
+class World(Protocol):
+    """The world around the loop, cycle by cycle: the ground truth each record carries, and
+    what acts once the cycle is done (the simulated person, injected faults)."""
 
-    def after_cycle(self, record: CycleRecord) -> None: ...
+    def truth(self, t_s: float) -> dict[str, Any] | None:
+        """The ground truth at ``t_s`` [s] (this cycle's reading), or None."""
+        ...
+
+    def after_cycle(self, record: CycleRecord) -> None:
+        """Act for the coming period on what the cycle did (its record: read only)."""
+        ...
 
 
 class SimWorld:
@@ -149,6 +156,7 @@ class SimWorld:
         self._rotation = self._rotation_base_sensor
         self._truth_key: tuple[Any, ...] | None = None
         self._truth: dict[str, Any] = {}
+        self._person_truth: tuple[float, PersonTruth] | None = None  # (t_s, the last truth())
 
     def _rotation_base_sensor(self) -> np.ndarray:
         """The sensor's (= flange's) orientation in the base frame (3, 3) at this cycle's q:
@@ -162,6 +170,28 @@ class SimWorld:
         placement = pin.updateFramePlacement(model, data, self.model.flange_frame_id)
         return placement.rotation.copy(order="F")  # a copy: the view would outlive placement
 
+    def truth(self, t_s: float) -> dict[str, Any]:
+        """The ground truth at ``t_s`` [s]: the person's actions and grip, and the object's
+        state. One dict while nothing changes (read-only for every reader: the recorder, the
+        tracker, the tuner's observer): no new dict a cycle, and the writer's pickle of a
+        batch stores it once."""
+        person = self.person.truth(t_s)
+        self._person_truth = (t_s, person)
+        st = self.sim.truth
+        key = (person, st.object_attached, st.object_taken, st.object_dropped)
+        if key != self._truth_key:  # most cycles: the same truth as the last one
+            self._truth_key = key
+            self._truth = {
+                "grab_active": person.grab_active,
+                "holding": person.holding,
+                "take_start_s": person.take_start_s,
+                "actions": list(person.actions),
+                "object_attached": st.object_attached,
+                "object_taken": st.object_taken,
+                "object_dropped": st.object_dropped,
+            }
+        return self._truth
+
     def after_cycle(self, record: CycleRecord) -> None:
         """Act for the coming period: start phases, inject faults, apply the person's forces."""
         sim, person, t = self.sim, self.person, record.t_s
@@ -171,7 +201,9 @@ class SimWorld:
             person.phase_started(phase, t)
             self.phase_start.setdefault(phase, t)
         self.faults.step(t, self.phase_start, sim)
-        truth = person.truth(t)
+        # The person's truth at t, as the record has it (it changes only in their step).
+        known = self._person_truth
+        truth = known[1] if known is not None and known[0] == t else person.truth(t)
         sim.set_person_holding(truth.holding)
         self._q_rad = record.q_rad
         forces, points = person.step(t, self._rotation)
@@ -181,25 +213,8 @@ class SimWorld:
         elif self._touching:
             sim.clear_contact()
             self._touching = False
-        st = sim.truth
-        if st.object_taken:
+        if sim.truth.object_taken:
             person.object_taken()
-        key = (truth, st.object_attached, st.object_taken, st.object_dropped)
-        if key != self._truth_key:  # most cycles: the same truth as the last one
-            self._truth_key = key
-            self._truth = {
-                "grab_active": truth.grab_active,
-                "holding": truth.holding,
-                "take_start_s": truth.take_start_s,
-                "actions": list(truth.actions),
-                "object_attached": st.object_attached,
-                "object_taken": st.object_taken,
-                "object_dropped": st.object_dropped,
-            }
-        # One dict while nothing changes (read-only for every reader: the recorder, the
-        # tracker, the tuner's observer): no new dict a cycle, and the writer's pickle of a
-        # batch stores it once.
-        record.truth = self._truth
 
 
 def drive(
@@ -207,7 +222,7 @@ def drive(
     clock: LoopClock,
     time_limit_s: float,
     tracker: EpisodeTracker,
-    world: CycleHook | None = None,
+    world: World | None = None,
     recorder: Any = None,
     progress: Progress | None = None,
     observer: CycleObserver | None = None,
@@ -224,7 +239,7 @@ def _drive(
     clock: LoopClock,
     time_limit_s: float,
     tracker: EpisodeTracker,
-    world: CycleHook | None,
+    world: World | None,
     recorder: Any,
     progress: Progress | None,
     observer: CycleObserver | None,
@@ -236,14 +251,13 @@ def _drive(
             recorder.write(record)
         backend.sync()
         clock.wait()
-    loop.compensator.rezero()
-    # It saw the un-zeroed bias: start it on the zeroed signal, from zero contact.
-    loop.detector.reset(baseline_n=NO_CONTACT_N)
+    loop.zero_sensor()
+    truth = world.truth if world is not None else None
     tail = -1
     overrun = False
     overruns_before = clock.overruns
     for _ in range(int(round(time_limit_s / backend.period_s))):
-        record = loop.cycle(cycle_overrun=overrun)
+        record = loop.cycle(cycle_overrun=overrun, truth=truth)
         if world is not None:
             world.after_cycle(record)
         outputs = loop.last_outputs
@@ -340,6 +354,7 @@ def build_loop(
     rotation: np.ndarray,
     tool: InertialParams = ROBOTIQ_2F85,
     home_position_m: tuple[float, float, float] = HOME_POSITION_M,
+    compensator: Compensator | None = None,
 ) -> HandoverLoop:
     """The controller stack (controller, shipped detector, Ruckig limits) on ``backend``.
 
@@ -361,7 +376,14 @@ def build_loop(
         config.speeds.max_jerk_rad_s3,
     )
     return HandoverLoop(
-        backend, model, controller, GestureDetector.default(), tool, rotation, limits
+        backend,
+        model,
+        controller,
+        GestureDetector.default(),
+        tool,
+        rotation,
+        limits,
+        compensator=compensator,
     )
 
 

@@ -1,14 +1,38 @@
-"""The 500 Hz control loop: read -> compensate -> detect -> decide -> move -> command -> record.
+"""The 500 Hz control loop: one control cycle as named stages, in this order.
 
 :class:`HandoverLoop` wires one backend (simulated or real) to the controller stack. One call
 of :meth:`HandoverLoop.cycle` is one control cycle; the caller then lets the backend wait for
 the next period (``backend.sync()``), so the simulator's own step is outside the measured
-compute. The loop sees only what a real arm gives (``Backend.read()``): it identifies the
-object's mass and centre of mass when it grasps it and never reads the simulator's truth.
+compute. The stages, each a method with one job:
 
-Safety: a non-finite reading skips compensation and detection and reaches the controller's
-fault rules; an exception anywhere in the cycle faults the controller; in every fault the
-gripper command stays closed and the arm brakes to a stop.
+1. **read** (``backend.read()``): joints, raw wrist wrench (sensor frame), gripper;
+2. **compensate** (:meth:`_compensate`): the contact wrench (bias, load gravity and inertia
+   removed) and the sensor's pose; the bias tracks drift only in states that allow it
+   (``behaviors.states.NO_DRIFT_TRACKING``) and while the detector sees no contact;
+3. **estimate the held load** (:meth:`_estimate_load`): the held mass (a low-pass of the
+   upward contact force) and, while acquiring, the mean wrench of the grasp from which the
+   object's centre of mass is identified;
+4. **detect** (:meth:`_detect`): gesture events from the contact force (not before the
+   object's load is modelled: its weight would read as contact);
+5. **decide** (:meth:`_decide`): the controller's step: gripper command, motion commands and
+   the sensing requests (re-zero the bias, the object's load on or off). The requests are
+   applied right after, in one place (:meth:`_apply_sensing_requests`): the next reading is
+   compensated under them;
+6. **move** (:meth:`_move`): plan the new motion commands (IK, Ruckig target), then take the
+   trajectory's sample for this cycle;
+7. **command** (:meth:`_command`): the joint target, and the gripper when its command changes;
+8. **record** (:meth:`_record`): the cycle's :class:`~handover.record.cycle.CycleRecord`, with
+   the ground truth a simulated world hands in (``truth``), built once and never changed.
+
+The chart's state after a cycle's decision sets how the next cycle senses (drift tracking,
+detection, grasp tracking: one lookup per state change). The loop sees only what a real arm
+gives (``Backend.read()``): it identifies the object's mass and centre of mass when it grasps
+it and never reads the simulator's truth (it only passes ``truth`` on to the record).
+
+Safety: a non-finite reading skips compensation, the load estimate and detection and reaches
+the controller's fault rules as NaN; an exception in any stage faults the controller, and so
+does a trajectory the motion planner refuses, in the same cycle; in every fault the gripper
+command stays closed and the arm brakes to a stop.
 """
 
 from __future__ import annotations
@@ -16,10 +40,10 @@ from __future__ import annotations
 import gc
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -31,21 +55,96 @@ from handover.record.cycle import CycleRecord
 from perception.detector import GestureDetector
 from perception.gestures import LABELS, GestureEvent
 from robot.backend import Backend, GripperState, RobotState
-from robot.compensation import JointAccelerationEstimator, WristCompensator
+from robot.compensation import ContactWrench, JointAccelerationEstimator, WristCompensator
 from robot.errors import RobotError
 from robot.identification import HeldMassEstimator
 from robot.model import InertialParams, UR5eModel
 from robot.motion import JointTrajectory, MotionLimits, solve_ik
 
 #: Time constant of the held-mass estimate [s]. The gate reads it every cycle, so its lag is
-#: release latency: 10 ms lags a take about 10 ms less than the 20 ms before session 13, and
-#: its noise (0.05 N, 5 g, from 0.15 N per sample; 20 ms: 0.03 N) stays far under the newton
-#: a firm grip's own wobble shows before any take (docs/tuning.md, "Session 13").
+#: release latency; its noise at 10 ms (0.05 N, 5 g, from 0.15 N per sample) stays far under
+#: the newton a firm grip's own wobble shows before any take (docs/tuning.md).
 HELD_MASS_TAU_S = 0.01
 #: The compensated contact force at rest once the bias and the load are modelled [N].
 NO_CONTACT_N = (0.0, 0.0, 0.0)
-_IDENTITY3 = np.eye(3)
-_IDENTITY3.setflags(write=False)
+#: The side of the solid cube whose inertia the loop assumes for an identified object [m].
+#: The static identification does not observe inertia; at the slow speeds used near people
+#: its rotational term is far below the sensor's noise (a 1 kg cube: 1e-3 kg m^2).
+OBJECT_CUBE_SIDE_M = 0.08
+
+
+def _frozen(value: np.ndarray) -> np.ndarray:
+    value.setflags(write=False)
+    return value
+
+
+_IDENTITY3 = _frozen(np.eye(3))
+#: What a non-finite reading is compensated to: nothing (shared, read-only).
+_NO_CONTACT_SENSOR = _frozen(np.full(6, np.nan))
+_NO_FORCE_BASE = _frozen(np.full(3, np.nan))
+
+#: Gives the ground truth (the ``/truth`` record) at a cycle's time [s]; simulation only.
+TruthSource = Callable[[float], dict[str, Any] | None]
+
+
+class Compensator(Protocol):
+    """What the loop needs of the wrist compensation: :class:`robot.compensation.WristCompensator`
+    or a recorded contact wrench played back (``handover.replay.RecordedContact``).
+
+    After :meth:`update`, ``rotation_base_sensor`` (3, 3) and ``sensor_position_base_m`` (3,)
+    [m] are the sensor's pose in the base frame at that call's joint angles."""
+
+    rotation_base_sensor: np.ndarray
+    sensor_position_base_m: np.ndarray
+
+    def update(
+        self,
+        q_rad: np.ndarray,
+        dq_rad_s: np.ndarray,
+        ddq_rad_s2: np.ndarray,
+        wrench_raw_sensor: np.ndarray,
+        contact_free: bool = False,
+    ) -> ContactWrench: ...
+
+    def rezero(self) -> np.ndarray: ...
+
+    def set_load(self, load: InertialParams) -> None: ...
+
+
+class _Sensing(NamedTuple):
+    """How a cycle senses in a chart state (one per state, looked up on state changes)."""
+
+    track_drift: bool  # the bias may track drift (while the detector sees no contact)
+    detect: bool  # the detector reads the contact force
+    track_grasp: bool  # the grasp's mean wrench is taken, for the object's centre of mass
+
+
+_SENSING: dict[ChartState, _Sensing] = {
+    state: _Sensing(
+        track_drift=state not in NO_DRIFT_TRACKING,
+        detect=state not in BEFORE_LOAD_MODEL,
+        track_grasp=state is ChartState.ACQUIRE,  # the gripper is commanded closed
+    )
+    for state in ChartState
+}
+
+
+class _Sensed(NamedTuple):
+    """What the sensing stages made of one reading."""
+
+    contact: ContactWrench | None  # None: the reading was not finite, nothing compensated
+    rotation_base_sensor: np.ndarray  # (3, 3) the sensor's orientation, base frame
+    flange_position_base_m: np.ndarray  # (3,) [m]
+
+    @property
+    def wrench_contact_sensor(self) -> np.ndarray:
+        """(6,) [N, Nm] sensor frame; NaN when nothing was compensated."""
+        return _NO_CONTACT_SENSOR if self.contact is None else self.contact.wrench_contact_sensor
+
+    @property
+    def force_contact_base_n(self) -> np.ndarray:
+        """(3,) [N] base frame; NaN when nothing was compensated."""
+        return _NO_FORCE_BASE if self.contact is None else self.contact.force_contact_base_n
 
 
 @contextmanager
@@ -104,18 +203,14 @@ def grasped_object_from_residual(
     return GraspEstimate(float(mass_kg), (float(com[0]), float(com[1]), float(com[2])))
 
 
-#: The side of the solid cube whose inertia the loop assumes for an identified object [m].
-#: The static identification does not observe inertia; at the slow speeds used near people
-#: its rotational term is far below the sensor's noise (a 1 kg cube: 1e-3 kg m^2).
-OBJECT_CUBE_SIDE_M = 0.08
-
-
 class HandoverLoop:
     """One handover's controller side, driven one cycle at a time.
 
     ``tool``: the gripper's identified inertial parameters (from ``handover calibrate`` on a
     real arm). ``orientation_base``: the flange orientation (3x3, base frame) used for every
-    motion goal; ``limits``: joint speed limits near people.
+    motion goal; ``limits``: joint speed limits near people. ``compensator``: where the
+    contact wrench comes from (default: a :class:`~robot.compensation.WristCompensator` with
+    a zero bias, re-zeroed at rest after the start-up cycles, :meth:`zero_sensor`).
     """
 
     def __init__(
@@ -128,6 +223,7 @@ class HandoverLoop:
         orientation_base: np.ndarray,
         limits: MotionLimits,
         tcp_offset_m: float = 0.15,
+        compensator: Compensator | None = None,
     ) -> None:
         self.backend = backend
         self.model = model
@@ -136,8 +232,9 @@ class HandoverLoop:
         self.tool = tool
         self._rotation_goal = np.asarray(orientation_base, float)
         state = backend.read()
-        # Bias: zero until :meth:`observe` cycles at start-up let the caller re-zero at rest.
-        self.compensator = WristCompensator(model, np.zeros(6), tool)
+        if compensator is None:
+            compensator = WristCompensator(model, np.zeros(6), tool)
+        self.compensator = compensator
         self.held = HeldMassEstimator(
             tool.mass_kg, gripper_mass_kg=tool.mass_kg, time_constant_s=HELD_MASS_TAU_S
         )
@@ -161,9 +258,10 @@ class HandoverLoop:
         self._com_prior = np.array([0.0, 0.0, tcp_offset_m])
         self._gravity_dir_base = np.array([0.0, 0.0, -1.0])
         self._q_cmd = state.q_rad  # read-only (RobotState): shared, never written
-        self._gripper_cmd: bool | None = None
-        self._state = ChartState.IDLE  # the chart's state as of the last cycle's decision
-        self._fault_pending: str | None = None
+        self._gripper_cmd: bool | None = None  # the last gripper command sent (None: none yet)
+        #: The chart's state after the last cycle's decision, and how it has the next cycle sense.
+        self._chart_state = ChartState.IDLE
+        self._sensing = _SENSING[ChartState.IDLE]
         self._observed = False  # observe() has run (the zeroing note is logged once)
         # Mean compensated wrench over the last grasp settle (gripper-only model), for the COM.
         self._grasp_mean = np.zeros(6)
@@ -172,112 +270,110 @@ class HandoverLoop:
         self.last_outputs: ControllerOutputs | None = None
 
     # -- the cycle -------------------------------------------------------------------------------
-    def cycle(self, cycle_overrun: bool = False) -> CycleRecord:
-        """Run one control cycle and return what it saw and did (for the recorder)."""
+    def cycle(self, cycle_overrun: bool = False, truth: TruthSource | None = None) -> CycleRecord:
+        """Run one control cycle and return what it saw and did (for the recorder).
+
+        ``cycle_overrun``: the previous cycle missed its deadline. ``truth``: the simulated
+        world's ground truth at this cycle's time, for the record only."""
         state = self.backend.read()
         t0 = time.perf_counter_ns()
         c0 = time.thread_time_ns()
         t = state.t_s
-        raw = np.asarray(state.wrench_sensor)
+        sensing = self._sensing
+        sensed = _Sensed(None, _IDENTITY3, _NO_FORCE_BASE)
         events: tuple[GestureEvent, ...] = ()
-        contact_sensor = np.zeros(6)
-        force_base = np.zeros(3)
-        rotation = _IDENTITY3
         probabilities: dict[str, float] | None = None
         try:
-            ddq = self.accel.update(state.dq_rad_s)
-            if math.isfinite(sum(raw.tolist())):  # False for any NaN or inf
-                free = not self.detector.in_contact and self._state not in NO_DRIFT_TRACKING
-                contact = self.compensator.update(
-                    state.q_rad, state.dq_rad_s, ddq, raw, contact_free=free
-                )
-            else:
-                contact = None
-            if contact is not None and self._sensor_is_flange:  # its forward kinematics did
-                rotation = self.compensator.rotation_base_sensor
-                flange_position = self.compensator.sensor_position_base_m
-            else:
-                pin.framesForwardKinematics(self.model.model, self._data, state.q_rad)
-                placement = self._data.oMf[self._flange]
-                rotation = np.array(placement.rotation)
-                flange_position = np.array(placement.translation)
-            if contact is not None:
-                contact_sensor = contact.wrench_contact_sensor
-                force_base = contact.force_contact_base_n
-                self.held.update(force_base)
-                if self._state not in BEFORE_LOAD_MODEL:
-                    # While grasping, the object's weight shows as "contact" until the load
-                    # model includes it: the detector starts afresh once it does.
-                    events, probabilities = self._detect(t, contact_sensor)
-                self._track_grasp(contact_sensor)
-            inputs = ControllerInputs(
-                t_s=t,
-                wrench_raw_sensor=raw,
-                force_contact_base_n=force_base,
-                held_mass_kg=self.held.object_mass_kg,
-                gripper_is_closed=state.gripper is GripperState.CLOSED,
-                gripper_is_open=state.gripper is GripperState.OPEN,
-                motion_done=self.trajectory.done,
-                flange_position_base_m=flange_position,
-                events=events,
-                active_gesture=self.detector.current,
-                cycle_overrun=cycle_overrun,
-            )
-            if self._fault_pending is not None:
-                self.controller.fault(t, self._fault_pending)
-                self._fault_pending = None
-            outputs = self.controller.step(inputs)
-            self._apply(outputs, state.q_rad, rotation, t)
+            sensed = self._compensate(state, sensing.track_drift)
+            if sensed.contact is not None:
+                self._estimate_load(sensed.contact, sensing.track_grasp)
+                if sensing.detect:
+                    events, probabilities = self._detect(t, sensed.contact.wrench_contact_sensor)
+            outputs = self._decide(state, sensed, events, cycle_overrun)
+            self._apply_sensing_requests(outputs, sensed.rotation_base_sensor)
         except Exception as exc:  # any failure: fault, hold the object, brake
             outputs = self._fail(t, f"{type(exc).__name__}: {exc}")
-        sample = self._step_motion(t)
-        self.backend.command_joints(sample)
-        if outputs.gripper_cmd_closed != self._gripper_cmd:
-            self.backend.set_gripper(outputs.gripper_cmd_closed)
-            self._gripper_cmd = outputs.gripper_cmd_closed
+        outputs = self._move(t, outputs)
+        self._command(self._q_cmd, outputs.gripper_cmd_closed)
         compute_us = (time.perf_counter_ns() - t0) / 1000.0
         compute_cpu_us = (time.thread_time_ns() - c0) / 1000.0
-        changed = outputs.state if outputs.state != self._state else None
-        self._state = outputs.state
         self.last_outputs = outputs
+        changed = self._note_state(outputs.state)
         return self._record(
             state,
-            raw,
-            contact_sensor,
-            force_base,
-            gripper_cmd_closed=bool(outputs.gripper_cmd_closed),
-            compute_us=compute_us,
-            compute_cpu_us=compute_cpu_us,
+            sensed,
+            compute_us,
+            compute_cpu_us,
             chart_state=changed,
             probabilities=probabilities,
             events=events,
             gate=outputs.gate.as_dict() if outputs.gate is not None else None,
+            truth=truth(t) if truth is not None else None,
         )
 
-    def _record(
-        self,
-        state: RobotState,
-        raw: np.ndarray,
-        contact_sensor: np.ndarray,
-        force_base: np.ndarray,
-        **fields: Any,
-    ) -> CycleRecord:
-        """This cycle's record. No copies: the state's and the command's arrays are read-only,
-        the contact arrays are new every cycle, and nothing writes into any of them later."""
-        return CycleRecord(
-            t_s=state.t_s,
-            q_rad=state.q_rad,
-            dq_rad_s=state.dq_rad_s,
-            q_cmd_rad=self._q_cmd,
-            wrench_raw_sensor=raw,
-            wrench_contact_sensor=contact_sensor,
-            force_contact_base_n=force_base,
-            held_mass_kg=self.held.object_mass_kg,
-            gripper=state.gripper.value,
-            gripper_opening=state.gripper_opening,
-            **fields,
+    def observe(self) -> CycleRecord:
+        """A start-up cycle without the controller, to zero the sensor at rest: read,
+        compensate (no drift tracking), feed the detector, hold the arm where it is, record.
+        Recorded like any cycle, so a replay can zero the sensor again from the same readings;
+        the detector's findings on the un-zeroed signal are not (it restarts after zeroing)."""
+        state = self.backend.read()
+        t0 = time.perf_counter_ns()
+        c0 = time.thread_time_ns()
+        sensed = self._compensate(state, track_drift=False)
+        if sensed.contact is not None:
+            self._detect(state.t_s, sensed.contact.wrench_contact_sensor)
+        self._command(self._q_cmd, None)
+        noted, self._observed = self._observed, True
+        return self._record(
+            state,
+            sensed,
+            (time.perf_counter_ns() - t0) / 1000.0,
+            (time.thread_time_ns() - c0) / 1000.0,
+            notes=[] if noted else ["zeroing the wrist sensor at rest"],
         )
 
+    def zero_sensor(self) -> None:
+        """End the start-up zeroing: fold the observed cycles' mean residual into the bias and
+        restart the detector on the zeroed signal, from zero contact. Raises RobotError when
+        no finite reading was observed."""
+        self.compensator.rezero()
+        self.detector.reset(baseline_n=NO_CONTACT_N)
+
+    # -- 2. compensate ---------------------------------------------------------------------------
+    def _compensate(self, state: RobotState, track_drift: bool) -> _Sensed:
+        """The contact wrench of this reading (None when the reading is not finite) and the
+        sensor's pose, from the compensator's kinematics when it sits at the flange."""
+        ddq = self.accel.update(state.dq_rad_s)
+        raw = state.wrench_sensor
+        contact = None
+        if math.isfinite(sum(raw.tolist())):  # False for any NaN or inf
+            free = track_drift and not self.detector.in_contact
+            contact = self.compensator.update(
+                state.q_rad, state.dq_rad_s, ddq, raw, contact_free=free
+            )
+            if self._sensor_is_flange:
+                compensator = self.compensator
+                return _Sensed(
+                    contact, compensator.rotation_base_sensor, compensator.sensor_position_base_m
+                )
+        pin.framesForwardKinematics(self.model.model, self._data, state.q_rad)
+        placement = self._data.oMf[self._flange]
+        return _Sensed(contact, np.array(placement.rotation), np.array(placement.translation))
+
+    # -- 3. estimate the held load ---------------------------------------------------------------
+    def _estimate_load(self, contact: ContactWrench, track_grasp: bool) -> None:
+        """The held mass from this cycle's upward contact force; while acquiring, the running
+        mean (over ~0.2 s) of the compensated wrench, from which :meth:`_apply_sensing_requests`
+        identifies the object's centre of mass."""
+        self.held.update(contact.force_contact_base_n)
+        if track_grasp:
+            self._grasp_n = min(self._grasp_n + 1, 100)
+            self._grasp_mean += (contact.wrench_contact_sensor - self._grasp_mean) / self._grasp_n
+        elif self._grasp_n:
+            self._grasp_mean[:] = 0.0
+            self._grasp_n = 0
+
+    # -- 4. detect -------------------------------------------------------------------------------
     def _detect(
         self, t: float, contact_sensor: np.ndarray
     ) -> tuple[tuple[GestureEvent, ...], dict[str, float] | None]:
@@ -290,10 +386,34 @@ class HandoverLoop:
         p = self.detector.last_probabilities
         return events, {label: float(p[i]) for i, label in enumerate(LABELS)}
 
-    # -- applying the controller's commands ------------------------------------------------------
-    def _apply(
-        self, outputs: ControllerOutputs, q_rad: np.ndarray, rotation: np.ndarray, t: float
-    ) -> None:
+    # -- 5. decide -------------------------------------------------------------------------------
+    def _decide(
+        self,
+        state: RobotState,
+        sensed: _Sensed,
+        events: tuple[GestureEvent, ...],
+        cycle_overrun: bool,
+    ) -> ControllerOutputs:
+        """The controller's step on this cycle's readings and estimates."""
+        inputs = ControllerInputs(
+            t_s=state.t_s,
+            wrench_raw_sensor=state.wrench_sensor,
+            force_contact_base_n=sensed.force_contact_base_n,
+            held_mass_kg=self.held.object_mass_kg,
+            gripper_is_closed=state.gripper is GripperState.CLOSED,
+            gripper_is_open=state.gripper is GripperState.OPEN,
+            motion_done=self.trajectory.done,
+            flange_position_base_m=sensed.flange_position_base_m,
+            events=events,
+            active_gesture=self.detector.current,
+            cycle_overrun=cycle_overrun,
+        )
+        return self.controller.step(inputs)
+
+    def _apply_sensing_requests(self, outputs: ControllerOutputs, rotation: np.ndarray) -> None:
+        """Reconfigure the sensing side as the decision asks (the one place it changes during
+        an episode): the object's load on (with its centre of mass from the grasp's mean
+        wrench, ``rotation``: this cycle's sensor orientation) or off, and a bias re-zero."""
         if outputs.load_changed == "with_object":
             mass = outputs.expected_mass_kg or 0.0
             gravity_sensor = rotation.T @ self._gravity_dir_base
@@ -313,10 +433,23 @@ class HandoverLoop:
                 self.compensator.rezero()
             except RobotError:
                 pass  # no readings under this load yet: keep the bias; the next re-zero will do
-        for motion in outputs.motions:
-            self._apply_motion(motion, q_rad)
 
-    def _apply_motion(self, motion: MotionCommand, q_rad: np.ndarray) -> None:
+    # -- 6. move ---------------------------------------------------------------------------------
+    def _move(self, t: float, outputs: ControllerOutputs) -> ControllerOutputs:
+        """Plan this cycle's motion commands, then step the trajectory (``_q_cmd``). A failure
+        of either faults the controller now; returns the outputs that stand (the fault's)."""
+        try:
+            for motion in outputs.motions:
+                self._plan(motion)
+        except Exception as exc:
+            outputs = self._fail(t, f"{type(exc).__name__}: {exc}")
+        try:
+            self._q_cmd = self.trajectory.step().q_rad  # read-only (JointSample)
+        except Exception as exc:  # Ruckig refused: the last command stands (the arm holds)
+            outputs = self._fail(t, f"motion: {exc}")
+        return outputs
+
+    def _plan(self, motion: MotionCommand) -> None:
         if isinstance(motion, MoveTo):
             target = pin.SE3(self._rotation_goal, np.asarray(motion.position_base_m, float))
             q_goal = solve_ik(self.model, target, self._q_cmd)
@@ -328,14 +461,6 @@ class HandoverLoop:
         elif isinstance(motion, Stop):
             self.trajectory.stop()
 
-    def _step_motion(self, t: float) -> np.ndarray:
-        try:
-            sample = self.trajectory.step()
-            self._q_cmd = sample.q_rad  # read-only (JointSample)
-        except Exception as exc:  # Ruckig refused: keep the last command (the arm holds)
-            self._fault_pending = f"motion: {exc}"
-        return self._q_cmd
-
     def _fail(self, t: float, reason: str) -> ControllerOutputs:
         """Fault the controller; brake the trajectory. The gripper command stays closed."""
         try:
@@ -345,39 +470,50 @@ class HandoverLoop:
         self.controller.fault(t, reason)
         return self.controller.step(_inputs_after_fault(t))
 
-    def _track_grasp(self, contact_sensor: np.ndarray) -> None:
-        """Running mean (over ~0.2 s) of the compensated wrench while acquiring, gripper closed."""
-        if self._state is ChartState.ACQUIRE and self._gripper_cmd:
-            self._grasp_n = min(self._grasp_n + 1, 100)
-            self._grasp_mean += (contact_sensor - self._grasp_mean) / self._grasp_n
-        elif self._grasp_n:
-            self._grasp_mean[:] = 0.0
-            self._grasp_n = 0
+    # -- 7. command ------------------------------------------------------------------------------
+    def _command(self, q_cmd_rad: np.ndarray, gripper_closed: bool | None) -> None:
+        """Send the joint target; send the gripper command (True: close) when it changes
+        (None: none this cycle)."""
+        self.backend.command_joints(q_cmd_rad)
+        if gripper_closed is not None and gripper_closed != self._gripper_cmd:
+            self.backend.set_gripper(gripper_closed)
+            self._gripper_cmd = gripper_closed
 
-    def observe(self) -> CycleRecord:
-        """A cycle without the controller (sensor zeroing at start-up): compensate, feed the
-        detector, hold the arm where it is. Recorded like any cycle, so a replay can zero the
-        sensor again from the same readings."""
-        state = self.backend.read()
-        t0 = time.perf_counter_ns()
-        raw = np.asarray(state.wrench_sensor)
-        ddq = self.accel.update(state.dq_rad_s)
-        contact_sensor = np.full(6, np.nan)
-        force_base = np.full(3, np.nan)
-        if np.all(np.isfinite(raw)):
-            contact = self.compensator.update(state.q_rad, state.dq_rad_s, ddq, raw)
-            contact_sensor, force_base = contact.wrench_contact_sensor, contact.force_contact_base_n
-            self.detector.push(state.t_s, contact_sensor[:3])
-        self.backend.command_joints(self._q_cmd)
-        noted, self._observed = self._observed, True
-        return self._record(
-            state,
-            raw,
-            contact_sensor,
-            force_base,
-            gripper_cmd_closed=False,
-            compute_us=(time.perf_counter_ns() - t0) / 1000.0,
-            notes=[] if noted else ["zeroing the wrist sensor at rest"],
+    # -- 8. record -------------------------------------------------------------------------------
+    def _note_state(self, state: ChartState) -> ChartState | None:
+        """Keep the chart's state for the next cycle's sensing; return it if it changed."""
+        if state is self._chart_state:
+            return None
+        self._chart_state = state
+        self._sensing = _SENSING[state]
+        return state
+
+    def _record(
+        self,
+        state: RobotState,
+        sensed: _Sensed,
+        compute_us: float,
+        compute_cpu_us: float,
+        **fields: Any,
+    ) -> CycleRecord:
+        """This cycle's record. No copies: the state's and the command's arrays are read-only,
+        the contact arrays are new every cycle (or the shared read-only NaN), and nothing
+        writes into any of them later."""
+        return CycleRecord(
+            t_s=state.t_s,
+            q_rad=state.q_rad,
+            dq_rad_s=state.dq_rad_s,
+            q_cmd_rad=self._q_cmd,
+            wrench_raw_sensor=state.wrench_sensor,
+            wrench_contact_sensor=sensed.wrench_contact_sensor,
+            force_contact_base_n=sensed.force_contact_base_n,
+            held_mass_kg=self.held.object_mass_kg,
+            gripper=state.gripper.value,
+            gripper_opening=state.gripper_opening,
+            gripper_cmd_closed=bool(self._gripper_cmd),
+            compute_us=compute_us,
+            compute_cpu_us=compute_cpu_us,
+            **fields,
         )
 
 

@@ -81,7 +81,8 @@ class PlaybackBackend(BackendContext):
 
 
 class RecordedContact:
-    """Stands in for the compensator: hands back the recorded contact wrench of each cycle."""
+    """A :class:`~handover.loop.Compensator` that hands back the recorded contact wrench of
+    each cycle (and the sensor's pose at its recorded joints) instead of compensating."""
 
     def __init__(
         self, log: EpisodeLog, backend: PlaybackBackend, poses: list[tuple[np.ndarray, np.ndarray]]
@@ -145,23 +146,29 @@ def _vec3(
 
 
 class _RecordedTruth:
-    """Attaches the recorded person's ground truth (not the recorded gripper's) to each cycle."""
+    """The recorded person's ground truth (not the recorded gripper's) for each cycle's
+    record: a :class:`~handover.episode.World` that does nothing else."""
 
     def __init__(self, log: EpisodeLog) -> None:
         self._t = np.array([t for t, _ in log.truth])
-        self._truth = [d for _, d in log.truth]
+        self._truth = [
+            {
+                "holding": bool(d.get("holding")),
+                "grab_active": bool(d.get("grab_active")),
+                "take_start_s": d.get("take_start_s"),
+            }
+            for _, d in log.truth
+        ]
+
+    def truth(self, t_s: float) -> dict[str, Any] | None:
+        """The last recorded truth at or before ``t_s`` [s] (None before the first)."""
+        if not self._truth:
+            return None
+        i = int(np.searchsorted(self._t, t_s, side="right")) - 1
+        return self._truth[i] if i >= 0 else None
 
     def after_cycle(self, record: CycleRecord) -> None:
-        if not self._truth:
-            return
-        i = int(np.searchsorted(self._t, record.t_s, side="right")) - 1
-        if i >= 0:
-            t = self._truth[i]
-            record.truth = {
-                "holding": bool(t.get("holding")),
-                "grab_active": bool(t.get("grab_active")),
-                "take_start_s": t.get("take_start_s"),
-            }
+        del record  # the recording moved as it moved
 
 
 def replay_episode(
@@ -179,6 +186,13 @@ def replay_episode(
         config = load_controller_config(None)
     backend = PlaybackBackend(log)
     model = UR5eModel(tool=ROBOTIQ_2F85)
+    compensator = None  # compensate the raw wrench again
+    if source == "contact":
+        sensor = model.sensor_frame_id
+        poses = [model.frame_pose(q, sensor) for q in log.q_rad]
+        compensator = RecordedContact(
+            log, backend, [(np.array(p.rotation), np.array(p.translation)) for p in poses]
+        )
     loop = build_loop(
         backend,
         model,
@@ -186,13 +200,8 @@ def replay_episode(
         meta.handover_position_m,
         rotation_from_rpy(meta.orientation_rpy),
         home_position_m=meta.home_position_m,
+        compensator=compensator,
     )
-    if source == "contact":
-        sensor = model.sensor_frame_id
-        poses = [model.frame_pose(q, sensor) for q in log.q_rad]
-        loop.compensator = RecordedContact(  # type: ignore[assignment]
-            log, backend, [(np.array(p.rotation), np.array(p.translation)) for p in poses]
-        )
     tracker = EpisodeTracker()
     world = _RecordedTruth(log)
     duration_s = (backend.cycles - ZERO_CYCLES) * backend.period_s

@@ -37,11 +37,9 @@ command stays closed and the arm brakes to a stop.
 
 from __future__ import annotations
 
-import gc
 import math
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
@@ -145,28 +143,6 @@ class _Sensed(NamedTuple):
     def force_contact_base_n(self) -> np.ndarray:
         """(3,) [N] base frame; NaN when nothing was compensated."""
         return _NO_FORCE_BASE if self.contact is None else self.contact.force_contact_base_n
-
-
-@contextmanager
-def frozen_heap() -> Iterator[None]:
-    """Run the loop without full garbage collections of what existed before it.
-
-    Python's cyclic collector runs its oldest generation over every tracked object: the set-up's
-    modules, models and arrays, tens of milliseconds on this machine, and more just after the
-    episode log's writer process was forked (each page the collector touches is copied). Such
-    a pass lands in whichever control cycle allocates at that moment: cycles of 47-94 ms were
-    measured with the log written (3 ms without), a stall that on the real arm misses the
-    servo deadline and faults the controller. So everything that exists when the loop starts
-    is frozen (``gc.freeze``, which only moves the collector's lists: no pass over the heap)
-    and left out of every later collection; the objects the loop creates are still collected
-    as usual. On exit they are unfrozen, so a process that runs many episodes (the tuner)
-    frees each episode's garbage afterwards.
-    """
-    gc.freeze()
-    try:
-        yield
-    finally:
-        gc.unfreeze()
 
 
 @dataclass(frozen=True, slots=True)
@@ -536,14 +512,3 @@ def _inputs_after_fault(t: float) -> ControllerInputs:
 def rotation_from_rpy(rpy: tuple[float, float, float]) -> np.ndarray:
     """Rotation matrix (base frame) from roll, pitch, yaw [rad] (fixed-axis x, y, z)."""
     return np.asarray(pin.rpy.rpyToMatrix(*rpy))
-
-
-def gesture_event_dict(event: GestureEvent) -> dict[str, object]:
-    """A gesture event as the JSON summary lists it."""
-    return {
-        "t": round(event.t_s, 4),
-        "kind": event.kind,
-        "gesture": event.gesture.value,
-        "confidence": round(float(event.confidence), 3),
-        "revision": event.revision,
-    }

@@ -21,18 +21,13 @@ import numpy as np
 
 from handover.clock import ClockStats, DeadlineClock
 from handover.config import from_mapping, load_toml
-from handover.episode import (
-    EpisodeTracker,
-    Progress,
-    build_loop,
-    drive,
-    finish_outputs,
-    load_controller_config,
-    make_out_dir,
-    open_recorder,
-)
+from handover.drive import drive
+from handover.episode import build_loop, load_controller_config
+from handover.episode_files import finish_outputs, make_out_dir, open_recorder
+from handover.episode_tracker import EpisodeTracker
 from handover.errors import ConfigError, UserError
 from handover.loop import rotation_from_rpy
+from handover.progress import Progress
 from handover.world.scenario import load_scenario
 from robot.errors import BackendError
 from robot.model import ROBOTIQ_2F85, UR5eModel

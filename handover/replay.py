@@ -29,14 +29,9 @@ import numpy as np
 from behaviors.config import ControllerConfig
 from handover.clock import SimClock
 from handover.config import from_mapping
-from handover.episode import (
-    HOME_POSITION_M,
-    ZERO_CYCLES,
-    EpisodeTracker,
-    build_loop,
-    drive,
-    load_controller_config,
-)
+from handover.drive import ZERO_CYCLES, drive
+from handover.episode import HOME_POSITION_M, build_loop, load_controller_config
+from handover.episode_tracker import EpisodeTracker
 from handover.errors import UserError
 from handover.loop import rotation_from_rpy
 from handover.record.cycle import CycleRecord
@@ -147,7 +142,7 @@ def _vec3(
 
 class _RecordedTruth:
     """The recorded person's ground truth (not the recorded gripper's) for each cycle's
-    record: a :class:`~handover.episode.World` that does nothing else."""
+    record: a :class:`~handover.drive.World` that does nothing else."""
 
     def __init__(self, log: EpisodeLog) -> None:
         self._t = np.array([t for t, _ in log.truth])

@@ -75,11 +75,11 @@ def opening_delay_s(scenario: Scenario) -> float:
     """How long [s] the simulated gripper takes to open on the first release command.
 
     The simulator's gripper draws one delay per command from its own generator (spawned as in
-    :func:`handover.episode.run_episode` and ``SimUR5e``); before the first release it has
+    :func:`handover.world.sim_world.episode_rngs` and ``SimUR5e``); before the first release it has
     drawn once, to close at acquire. The delay is that generator's second draw.
     """
-    from handover.episode import episode_rngs
     from handover.world.sim_params import load_sim_params
+    from handover.world.sim_world import episode_rngs
 
     params = load_sim_params(overrides=scenario.sensor).gripper
     sim_rng, _ = episode_rngs(scenario)
@@ -325,7 +325,7 @@ def run_person(job: SweepJob, index: int) -> list[EpisodeResult]:
 
     scenario = sample_scenario(job.population, index, job.seed)
     period_s = load_sim_params(overrides=scenario.sensor).arm.period_s
-    n_cycles = int(round(scenario.time_limit_s / period_s))  # as handover.episode.drive
+    n_cycles = int(round(scenario.time_limit_s / period_s))  # as handover.drive.drive
     delay_s = opening_delay_s(scenario)
     gates = {c: t.apply(job.base_config).gate for c, t in enumerate(job.candidates)}
     results: dict[int, EpisodeResult] = {}

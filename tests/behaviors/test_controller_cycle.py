@@ -269,7 +269,7 @@ def test_a_lift_under_the_floor_that_rises_at_a_takes_pace_releases(make_rig: ty
 
 
 def test_a_grip_swinging_up_at_13_n_per_s_is_no_fast_take(make_rig: type[Rig]) -> None:
-    # Seed 8's three unsafe takers (sessions 8-11): a 13-15 N grip's wobble swung the lift
+    # Seed 8's three unsafe takers: a 13-15 N grip's wobble swung the lift
     # from -0.5 N to 1.1-1.6 N at 12-13 N/s before any take, and the 10 N/s fast take opened
     # the gripper on it. The shipped 15.5 N/s does not; 12.5 N/s (0.5 N in 40 ms) would.
     def swing(rig: Rig) -> list[ControllerOutputs]:

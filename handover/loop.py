@@ -179,6 +179,9 @@ def grasped_object_from_residual(
     return GraspEstimate(float(mass_kg), (float(com[0]), float(com[1]), float(com[2])))
 
 
+_NOTHING_SENSED = _Sensed(None, _IDENTITY3, _NO_FORCE_BASE)
+
+
 class HandoverLoop:
     """One handover's controller side, driven one cycle at a time.
 
@@ -256,7 +259,7 @@ class HandoverLoop:
         c0 = time.thread_time_ns()
         t = state.t_s
         sensing = self._sensing
-        sensed = _Sensed(None, _IDENTITY3, _NO_FORCE_BASE)
+        sensed = _NOTHING_SENSED  # until compensated (an exception before: nothing)
         events: tuple[GestureEvent, ...] = ()
         probabilities: dict[str, float] | None = None
         try:

@@ -19,6 +19,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from behaviors.states import ChartState
 from handover.episode import EpisodeOptions, load_controller_config, run_episode
 from handover.world.scenario import FaultSpec, grab_only_scenario
 
@@ -64,7 +65,7 @@ def run_case(case: dict[str, Any], config_path: str | None) -> tuple[dict, str, 
     config = load_controller_config(Path(config_path) if config_path else None)
     options = EpisodeOptions(controller=config, write=False, progress=False)
     summary = run_episode(scenario, options)
-    opened = any(s["state"] == "releasing" for s in summary["states"])
+    opened = any(s["state"] == ChartState.RELEASING for s in summary["states"])
     return case, summary["outcome"], opened
 
 

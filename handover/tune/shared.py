@@ -43,6 +43,7 @@ from behaviors.config import ControllerConfig, GateThresholds
 from behaviors.controller import ControllerOutputs
 from behaviors.gate_trackers import DwellTracker
 from behaviors.release_gate import gate_step
+from behaviors.states import HANDLING, ChartState
 from handover.record.cycle import CycleRecord
 from handover.tune.population import sample_scenario
 from handover.tune.sweep import EpisodeResult, SweepJob, run_task
@@ -50,8 +51,6 @@ from handover.world.scenario import Scenario
 
 #: A force no reading reaches (the safety rules fault above 40 N first) [N].
 NEVER_N = 1e9
-#: The chart states in which the loop handles the arm as in ``releasing``.
-HANDLING = frozenset({"engaged", "grab_lapsed", "slipping"})
 #: The controller's clock slack for deadlines [s] (behaviors.controller._EPS_S).
 DEADLINE_SLACK_S = 1e-9
 #: Chart events that leave ``grab_lapsed`` before its deadline is checked.
@@ -77,11 +76,11 @@ def opening_delay_s(scenario: Scenario) -> float:
     """How long [s] the simulated gripper takes to open on the first release command.
 
     The simulator's gripper draws one delay per command from its own generator (spawned as in
-    :func:`handover.episode.run_episode` and ``SimUR5e``); before the first release it has
+    :func:`handover.world.sim_world.episode_rngs` and ``SimUR5e``); before the first release it has
     drawn once, to close at acquire. The delay is that generator's second draw.
     """
-    from handover.episode import episode_rngs
     from handover.world.sim_params import load_sim_params
+    from handover.world.sim_world import episode_rngs
 
     params = load_sim_params(overrides=scenario.sensor).gripper
     sim_rng, _ = episode_rngs(scenario)
@@ -212,7 +211,7 @@ class ReferenceRun:
         self._live = list(unique.values())  # not released yet
         self._watching = [w for g, w in self.watches.items() if g != reference_grace_s]
         self.t_s: list[float] = []
-        self.state: list[str] = []
+        self.state: list[ChartState] = []
         self.holding: list[bool] = []
         self.take_start_s: list[float | None] = []
         self.step0: int | None = None  # simulator step of cycle 0
@@ -225,7 +224,7 @@ class ReferenceRun:
         t = record.t_s
         if self.step0 is None:
             self.step0 = int(round(t / self.period_s))
-        if outputs.state == "releasing":  # reference_config makes this impossible
+        if outputs.state is ChartState.RELEASING:  # reference_config makes this impossible
             raise RuntimeError("the reference episode released: its gate must never open")
         truth = record.truth or {}
         self.t_s.append(t)
@@ -327,7 +326,7 @@ def run_person(job: SweepJob, index: int) -> list[EpisodeResult]:
 
     scenario = sample_scenario(job.population, index, job.seed)
     period_s = load_sim_params(overrides=scenario.sensor).arm.period_s
-    n_cycles = int(round(scenario.time_limit_s / period_s))  # as handover.episode.drive
+    n_cycles = int(round(scenario.time_limit_s / period_s))  # as handover.drive.drive
     delay_s = opening_delay_s(scenario)
     gates = {c: t.apply(job.base_config).gate for c, t in enumerate(job.candidates)}
     results: dict[int, EpisodeResult] = {}

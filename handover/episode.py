@@ -73,6 +73,10 @@ class EpisodeOptions:
     #: and the controller's outputs; returning True ends the episode there (the tuner's
     #: shared reference episodes). It only reads: the episode up to the stop is unchanged.
     observer: CycleObserver | None = field(default=None, repr=False, compare=False)
+    #: Handed every cycle's record after the recorder (``write(record)``): the live viewer's
+    #: feed (``handover.view.feed.ViewerFeed``), which never blocks and sends nothing back.
+    #: The caller owns it (closes it after the episode).
+    viewer: Any = field(default=None, repr=False, compare=False)
 
 
 def load_controller_config(path: Path | None) -> ControllerConfig:
@@ -202,12 +206,14 @@ def drive(
     recorder: Any = None,
     progress: Progress | None = None,
     observer: CycleObserver | None = None,
+    viewer: Any = None,
 ) -> None:
     """Zero the sensor at rest, then run the loop until the controller is done (plus a short
     tail for the log) or ``time_limit_s``, or until ``observer`` asks to stop. The same for
-    the simulated and the real arm. The loop runs in :func:`handover.loop.frozen_heap`."""
+    the simulated and the real arm. The loop runs in :func:`handover.loop.frozen_heap`.
+    ``viewer``: see :attr:`EpisodeOptions.viewer`."""
     with frozen_heap():
-        _drive(loop, clock, time_limit_s, tracker, world, recorder, progress, observer)
+        _drive(loop, clock, time_limit_s, tracker, world, recorder, progress, observer, viewer)
 
 
 def _drive(
@@ -219,6 +225,7 @@ def _drive(
     recorder: Any,
     progress: Progress | None,
     observer: CycleObserver | None,
+    viewer: Any = None,
 ) -> None:
     backend = loop.backend
     for _ in range(ZERO_CYCLES):
@@ -243,6 +250,8 @@ def _drive(
             progress.update(record, tracker.final_state, loop)
         if recorder is not None:
             recorder.write(record)
+        if viewer is not None:
+            viewer.write(record)
         if observer is not None and outputs is not None and observer(record, outputs):
             break
         backend.sync()
@@ -289,6 +298,7 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
             recorder,
             progress,
             options.observer,
+            options.viewer,
         )
         wall_s = time.perf_counter() - wall_start
         summary = tracker.summary(loop, sim.steps * sim.period_s, wall_s)

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 NAME = "demo"
 HELP = "run a simulated handover episode (default: the cooperative scenario)"
@@ -37,6 +39,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="pace the simulation to the wall clock (results unchanged)",
     )
     parser.add_argument(
+        "--view",
+        action="store_true",
+        help="show the episode live in 3D in the browser (viser), then play it back until "
+        "Ctrl-C; the episode is the same as without (add --realtime to watch at its pace)",
+    )
+    parser.add_argument(
+        "--view-host", default="127.0.0.1", help="the viewer's address (default 127.0.0.1)"
+    )
+    parser.add_argument(
+        "--view-port", type=int, default=8080, help="the viewer's port (default 8080; 0: any)"
+    )
+    parser.add_argument(
         "--backend",
         choices=("sim", "ur"),
         default="sim",
@@ -59,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
     from handover.world.scenario import load_scenario, with_seed
 
     if args.backend == "ur":
+        if args.view:
+            raise UserError("--view shows the simulated arm; not with --backend ur")
         if not args.robot_ip:
             raise UserError("--backend ur needs --robot-ip IP")
         from handover.real_run import run_real
@@ -73,9 +89,47 @@ def run(args: argparse.Namespace) -> int:
         realtime=args.realtime,
         progress=not args.json,
     )
-    summary = run_episode(scenario, options)
+    if not args.view:
+        return _report(args, run_episode(scenario, options))
+    viewer = _start_viewer(args, scenario)
+    try:
+        summary = run_episode(scenario, dataclasses.replace(options, viewer=viewer.feed))
+        code = _report(args, summary)
+        if summary.get("out_dir"):
+            viewer.show_log(Path(summary["out_dir"]) / "episode.mcap")
+        sys.stderr.write(f"viewer: playing the episode back at {viewer.url} (Ctrl-C to stop)\n")
+        sys.stderr.flush()
+        try:
+            viewer.wait()
+        except KeyboardInterrupt:
+            pass
+        return code
+    finally:
+        viewer.close()
+
+
+def _start_viewer(args: argparse.Namespace, scenario: Any) -> Any:
+    """The live viewer for ``scenario`` (its handover pose, the gate's thresholds)."""
+    from handover.episode import episode_metadata, load_controller_config
+    from handover.errors import UserError
+    from handover.view.feed import ViewSetup
+    from handover.view.live import LiveViewer
+
+    if not 0 <= args.view_port <= 65535:
+        raise UserError(f"--view-port {args.view_port}: expected 0..65535")
+    config = load_controller_config(args.config)
+    setup = ViewSetup.from_metadata(episode_metadata(scenario, config))
+    viewer = LiveViewer(setup, args.view_host, args.view_port)
+    sys.stderr.write(f"viewer: {viewer.url}\n")
+    sys.stderr.flush()
+    return viewer
+
+
+def _report(args: argparse.Namespace, summary: dict[str, Any]) -> int:
+    """Print the summary (JSON on stdout, or the verdict line); the exit code."""
     if args.json:
         sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+        sys.stdout.flush()
     else:
         verdict = "PASS" if summary["passed"] else "FAIL"
         latency = summary.get("release_latency_s")

@@ -31,7 +31,7 @@ from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from handover.errors import HandoverError, UserError
-from handover.record import schemas
+from handover.record import foxglove_scene, schemas
 from handover.record.background import WriterProcess
 from handover.record.cycle import CycleRecord
 from perception.gestures import LABELS, Gesture, GestureEvent
@@ -304,7 +304,7 @@ class EpisodeRecorder:
         self._writer.start(profile="", library="haptic-handover")
         self._channels: dict[str, int] = {}
         self._sequence: dict[str, int] = {}
-        for topic in schemas.TOPICS:
+        for topic in (*schemas.TOPICS, *foxglove_scene.TOPICS):
             schema_id = self._writer.register_schema(
                 topic.schema_name, "jsonschema", topic.schema_bytes()
             )
@@ -319,6 +319,7 @@ class EpisodeRecorder:
         self._last_gripper: tuple[str, float, bool] | None = None
         self._last_state: str | None = None
         self._last_truth: dict[str, Any] | None = None
+        self._foxglove = foxglove_scene.FoxgloveScene()  # the 3D panel's topics, 50 Hz
 
     @property
     def closed(self) -> bool:
@@ -402,6 +403,8 @@ class EpisodeRecorder:
                     "line": 0,
                 },
             )
+        for topic, message in self._foxglove.messages(record):
+            self._add(topic, ns, message)
         self.cycles += 1
 
     def write_metadata(self, metadata: Mapping[str, Any]) -> None:

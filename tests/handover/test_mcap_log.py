@@ -172,8 +172,14 @@ def test_messages_are_strict_json_with_timestamps_and_schemas(tmp_path: Path) ->
         for schema, channel, message in reader.iter_messages():
             assert channel.message_encoding == "json"
             body = json.loads(message.data, parse_constant=no_constants)
-            sec, nsec = body["timestamp"]["sec"], body["timestamp"]["nsec"]
-            assert sec * 1_000_000_000 + nsec == message.log_time == message.publish_time
+            # Foxglove's FrameTransforms and SceneUpdate stamp each transform and entity.
+            stamps = [body["timestamp"]] if "timestamp" in body else []
+            stamps += [part["timestamp"] for part in body.get("transforms", [])]
+            stamps += [part["timestamp"] for part in body.get("entities", [])]
+            assert stamps, channel.topic
+            for stamp in stamps:
+                sec, nsec = stamp["sec"], stamp["nsec"]
+                assert sec * 1_000_000_000 + nsec == message.log_time == message.publish_time
             assert schema is not None
             spec = json.loads(schema.data)
             assert set(spec.get("required", [])) <= set(body), channel.topic

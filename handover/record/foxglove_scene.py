@@ -1,0 +1,462 @@
+"""The arm, the object, the hand and the forces in Foxglove's 3D panel: standard schemas.
+
+Three topics beside the episode log's own (:mod:`handover.record.schemas`), with Foxglove's
+well-known schema names, so its 3D panel draws them without any set-up:
+
+- ``/tf`` (``foxglove.FrameTransforms``), every 10th cycle (50 Hz): ``base`` -> ``link1`` ..
+  ``link6`` from the measured joints through the model's forward kinematics (Pinocchio);
+  ``link6`` is the flange;
+- ``/scene/arm`` (``foxglove.SceneUpdate``), once a second: the arm's links and joint housings
+  and the gripper's body as cylinders and a cube, each entity locked to its link frame (the
+  shapes of :mod:`handover.view.arm_shapes`; repeated so that a seek finds them);
+- ``/scene/handover`` (``foxglove.SceneUpdate``), every 10th cycle: the fingers (their gap is
+  the gripper's opening), the object (a cube), the person's hand (a sphere, while they act on
+  the object), the compensated contact force and the release gate's pull as arrows at the
+  object (:mod:`handover.view.placement`). An entity with nothing to draw is sent with empty
+  primitive lists, which replaces what it showed.
+
+Their JSON schemas are written here from Foxglove's published definitions (field names and
+types as in ``foxglove/schemas``, ``schemas/jsonschema``); the messages carry every field of
+the entities they use. Coordinates are rounded to 1 um and colours to 1/1000: they are drawn,
+not computed with, and the log stays small. The writer's child process builds them from the
+cycle records it receives (:class:`FoxgloveScene`), off the control loop.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from handover.record.cycle import CycleRecord
+from handover.record.schemas import Topic
+from handover.view.arm_shapes import (
+    BASE_FRAME,
+    HAND_COLOR,
+    LINK_FRAMES,
+    OBJECT_COLOR,
+    OBJECT_SIZE_M,
+    ArmKinematics,
+    Shape,
+    arm_shapes,
+    fingers,
+)
+from handover.view.frame import FrameTracker
+from handover.view.placement import HAND_RADIUS_M, Arrow, Placer
+
+#: Cycles between two /tf and /scene/handover messages: 50 Hz at the loop's 500 Hz.
+EVERY_CYCLES = 10
+#: Seconds between two /scene/arm messages (the arm's shapes do not change).
+ARM_EVERY_S = 1.0
+
+# -- the schemas (Foxglove's field names) --------------------------------------------------------
+
+_TIME: dict[str, Any] = {
+    "type": "object",
+    "title": "time",
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
+    },
+}
+_DURATION: dict[str, Any] = {
+    "type": "object",
+    "title": "duration",
+    "properties": {
+        "sec": {"type": "integer"},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
+    },
+}
+
+
+def _numbers(title: str, description: str, names: str) -> dict[str, Any]:
+    return {
+        "title": title,
+        "description": description,
+        "type": "object",
+        "properties": {name: {"type": "number"} for name in names},
+    }
+
+
+_VECTOR3 = _numbers("foxglove.Vector3", "A vector in 3D space", "xyz")
+_POINT3 = _numbers("foxglove.Point3", "A point in 3D space", "xyz")
+_QUATERNION = _numbers("foxglove.Quaternion", "A rotation in 3D space", "xyzw")
+_COLOR = _numbers("foxglove.Color", "A color in RGBA format (each 0..1)", "rgba")
+_POSE: dict[str, Any] = {
+    "title": "foxglove.Pose",
+    "description": "A position and orientation in 3D space",
+    "type": "object",
+    "properties": {"position": _VECTOR3, "orientation": _QUATERNION},
+}
+_INDICES: dict[str, Any] = {"type": "array", "items": {"type": "integer", "minimum": 0}}
+
+
+def _primitive(title: str, description: str, properties: dict[str, Any]) -> dict[str, Any]:
+    return {"title": title, "description": description, "type": "object", "properties": properties}
+
+
+_PRIMITIVES: dict[str, dict[str, Any]] = {
+    "arrows": _primitive(
+        "foxglove.ArrowPrimitive",
+        "An arrow; identity orientation points along +x",
+        {
+            "pose": _POSE,
+            "shaft_length": {"type": "number"},
+            "shaft_diameter": {"type": "number"},
+            "head_length": {"type": "number"},
+            "head_diameter": {"type": "number"},
+            "color": _COLOR,
+        },
+    ),
+    "cubes": _primitive(
+        "foxglove.CubePrimitive",
+        "A cube (box) centred at its pose",
+        {"pose": _POSE, "size": _VECTOR3, "color": _COLOR},
+    ),
+    "spheres": _primitive(
+        "foxglove.SpherePrimitive",
+        "A sphere (ellipsoid) centred at its pose; size is its diameter along each axis",
+        {"pose": _POSE, "size": _VECTOR3, "color": _COLOR},
+    ),
+    "cylinders": _primitive(
+        "foxglove.CylinderPrimitive",
+        "A cylinder centred at its pose, its flat faces perpendicular to the z axis",
+        {
+            "pose": _POSE,
+            "size": _VECTOR3,
+            "bottom_scale": {"type": "number"},
+            "top_scale": {"type": "number"},
+            "color": _COLOR,
+        },
+    ),
+    "lines": _primitive(
+        "foxglove.LinePrimitive",
+        "Points connected by lines",
+        {
+            "type": {
+                "title": "foxglove.LineType",
+                "oneOf": [
+                    {"title": "LINE_STRIP", "const": 0},
+                    {"title": "LINE_LOOP", "const": 1},
+                    {"title": "LINE_LIST", "const": 2},
+                ],
+            },
+            "pose": _POSE,
+            "thickness": {"type": "number"},
+            "scale_invariant": {"type": "boolean"},
+            "points": {"type": "array", "items": _POINT3},
+            "color": _COLOR,
+            "colors": {"type": "array", "items": _COLOR},
+            "indices": _INDICES,
+        },
+    ),
+    "triangles": _primitive(
+        "foxglove.TriangleListPrimitive",
+        "A set of triangles",
+        {
+            "pose": _POSE,
+            "points": {"type": "array", "items": _POINT3},
+            "color": _COLOR,
+            "colors": {"type": "array", "items": _COLOR},
+            "indices": _INDICES,
+        },
+    ),
+    "texts": _primitive(
+        "foxglove.TextPrimitive",
+        "A text label",
+        {
+            "pose": _POSE,
+            "billboard": {"type": "boolean"},
+            "font_size": {"type": "number"},
+            "scale_invariant": {"type": "boolean"},
+            "color": _COLOR,
+            "text": {"type": "string"},
+        },
+    ),
+    "models": _primitive(
+        "foxglove.ModelPrimitive",
+        "A 3D model file, from a URL or embedded",
+        {
+            "pose": _POSE,
+            "scale": _VECTOR3,
+            "color": _COLOR,
+            "override_color": {"type": "boolean"},
+            "url": {"type": "string"},
+            "media_type": {"type": "string"},
+            "data": {"type": "string", "contentEncoding": "base64"},
+        },
+    ),
+}
+
+FRAME_TRANSFORMS_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.FrameTransforms",
+    "description": "An array of FrameTransform messages",
+    "type": "object",
+    "properties": {
+        "transforms": {
+            "type": "array",
+            "items": {
+                "title": "foxglove.FrameTransform",
+                "description": "A transform between two reference frames in 3D space",
+                "type": "object",
+                "properties": {
+                    "timestamp": _TIME,
+                    "parent_frame_id": {"type": "string"},
+                    "child_frame_id": {"type": "string"},
+                    "translation": _VECTOR3,
+                    "rotation": _QUATERNION,
+                },
+            },
+        }
+    },
+}
+
+SCENE_UPDATE_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.SceneUpdate",
+    "description": "An update to the entities displayed in a 3D scene",
+    "type": "object",
+    "properties": {
+        "deletions": {
+            "type": "array",
+            "items": {
+                "title": "foxglove.SceneEntityDeletion",
+                "description": "Command to remove previously published entities",
+                "type": "object",
+                "properties": {
+                    "timestamp": _TIME,
+                    "type": {
+                        "title": "foxglove.SceneEntityDeletionType",
+                        "oneOf": [
+                            {"title": "MATCHING_ID", "const": 0},
+                            {"title": "ALL", "const": 1},
+                        ],
+                    },
+                    "id": {"type": "string"},
+                },
+            },
+        },
+        "entities": {
+            "type": "array",
+            "items": {
+                "title": "foxglove.SceneEntity",
+                "description": "A visual element in a 3D scene, made of primitives in one frame",
+                "type": "object",
+                "properties": {
+                    "timestamp": _TIME,
+                    "frame_id": {"type": "string"},
+                    "id": {"type": "string"},
+                    "lifetime": _DURATION,
+                    "frame_locked": {"type": "boolean"},
+                    "metadata": {
+                        "type": "array",
+                        "items": {
+                            "title": "foxglove.KeyValuePair",
+                            "type": "object",
+                            "properties": {"key": {"type": "string"}, "value": {"type": "string"}},
+                        },
+                    },
+                    **{
+                        name: {"type": "array", "items": schema}
+                        for name, schema in _PRIMITIVES.items()
+                    },
+                },
+            },
+        },
+    },
+}
+
+TF = Topic("/tf", "foxglove.FrameTransforms", FRAME_TRANSFORMS_SCHEMA, "every 10th cycle (50 Hz)")
+SCENE_ARM = Topic("/scene/arm", "foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA, "once a second")
+SCENE_HANDOVER = Topic(
+    "/scene/handover", "foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA, "every 10th cycle (50 Hz)"
+)
+
+#: The Foxglove topics, in the order the recorder registers them (after the log's own).
+TOPICS: tuple[Topic, ...] = (TF, SCENE_ARM, SCENE_HANDOVER)
+
+# -- the messages ----------------------------------------------------------------------------------
+
+CONTACT_COLOR = (0.85, 0.2, 0.15)
+PULL_COLOR = (0.1, 0.65, 0.3)
+
+
+def _r(value: float) -> float:
+    return round(float(value), 6)
+
+
+def _xyz(v: Any) -> dict[str, float]:
+    return {"x": _r(v[0]), "y": _r(v[1]), "z": _r(v[2])}
+
+
+def _quaternion(rotation: np.ndarray) -> dict[str, float]:
+    q = pin.Quaternion(np.asarray(rotation, dtype=float))
+    return {"x": _r(q.x), "y": _r(q.y), "z": _r(q.z), "w": _r(q.w)}
+
+
+def _pose(position: Any, rotation: Any) -> dict[str, Any]:
+    return {"position": _xyz(position), "orientation": _quaternion(np.asarray(rotation))}
+
+
+def _color(rgb: tuple[float, float, float], alpha: float = 1.0) -> dict[str, float]:
+    return {"r": round(rgb[0], 3), "g": round(rgb[1], 3), "b": round(rgb[2], 3), "a": alpha}
+
+
+def stamp(t_s: float) -> dict[str, int]:
+    """Foxglove's ``time`` of episode time ``t_s`` [s]."""
+    sec, nsec = divmod(round(t_s * 1e9), 1_000_000_000)
+    return {"sec": int(sec), "nsec": int(nsec)}
+
+
+def entity(
+    time: dict[str, int], frame_id: str, id_: str, frame_locked: bool, **primitives: list[Any]
+) -> dict[str, Any]:
+    """A ``foxglove.SceneEntity`` with every field (primitive lists empty unless given)."""
+    message: dict[str, Any] = {
+        "timestamp": time,
+        "frame_id": frame_id,
+        "id": id_,
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": frame_locked,
+        "metadata": [],
+    }
+    for name in _PRIMITIVES:
+        message[name] = primitives.pop(name, [])
+    if primitives:
+        raise ValueError(f"not a SceneEntity primitive: {sorted(primitives)}")
+    return message
+
+
+def _shape_primitive(shape: Shape) -> tuple[str, dict[str, Any]]:
+    pose = _pose(shape.position_m, np.array(shape.rotation))
+    size = _xyz(shape.size_m)
+    color = _color(shape.color)
+    if shape.kind == "cylinder":
+        cylinder = {"pose": pose, "size": size, "bottom_scale": 1.0, "top_scale": 1.0}
+        return "cylinders", {**cylinder, "color": color}
+    return "cubes", {"pose": pose, "size": size, "color": color}
+
+
+def _shape_entities(
+    time: dict[str, int], shapes: list[Shape], prefix: str
+) -> list[dict[str, Any]]:
+    """One frame-locked entity per frame holding ``shapes``."""
+    by_frame: dict[str, dict[str, list[Any]]] = {}
+    for shape in shapes:
+        kind, primitive = _shape_primitive(shape)
+        by_frame.setdefault(shape.frame, {}).setdefault(kind, []).append(primitive)
+    return [
+        entity(time, frame, f"{prefix}/{frame}", True, **primitives)
+        for frame, primitives in by_frame.items()
+    ]
+
+
+def _arrow(arrow: Arrow | None, rgb: tuple[float, float, float]) -> list[dict[str, Any]]:
+    if arrow is None:
+        return []
+    length = float(np.linalg.norm(arrow.vector_m))
+    direction = arrow.vector_m / length
+    # Foxglove's arrow points along its pose's +x: a rotation taking x to the direction.
+    helper = np.array([0.0, 0.0, 1.0]) if abs(direction[2]) < 0.9 else np.array([1.0, 0, 0])
+    y = np.cross(helper, direction)
+    y /= np.linalg.norm(y)
+    rotation = np.column_stack([direction, y, np.cross(direction, y)])
+    head = min(0.03, 0.35 * length)
+    return [
+        {
+            "pose": _pose(arrow.tail_m, rotation),
+            "shaft_length": _r(length - head),
+            "shaft_diameter": 0.01,
+            "head_length": _r(head),
+            "head_diameter": 0.025,
+            "color": _color(rgb),
+        }
+    ]
+
+
+class FoxgloveScene:
+    """Builds the Foxglove topics' messages from the cycle records, one record at a time.
+
+    :meth:`messages` takes every cycle (it follows the chart state, the gate and the truth
+    like the live viewer's feed) and returns ``(topic, message)`` pairs on every
+    ``every_cycles``-th one. A cycle whose joints are not finite (a faulty reading) gets none.
+    """
+
+    def __init__(
+        self,
+        every_cycles: int = EVERY_CYCLES,
+        arm_every_s: float = ARM_EVERY_S,
+        kinematics: ArmKinematics | None = None,
+    ) -> None:
+        self._every = every_cycles
+        self._arm_every_s = arm_every_s
+        self._kinematics = kinematics or ArmKinematics()
+        self._shapes = arm_shapes(self._kinematics)
+        self._placer = Placer(self._kinematics)
+        self._tracker = FrameTracker()
+        self._cycles = 0
+        self._next_arm_s = -math.inf
+
+    def messages(self, record: CycleRecord) -> list[tuple[str, dict[str, Any]]]:
+        """The messages due at ``record`` (none on most cycles)."""
+        self._tracker.update(record)
+        n = self._cycles
+        self._cycles = n + 1
+        if n % self._every or not math.isfinite(sum(record.q_rad.tolist())):
+            return []
+        frame = self._tracker.frame(record)
+        placement = self._placer.place(frame)
+        time = stamp(frame.t_s)
+        out: list[tuple[str, dict[str, Any]]] = [
+            (
+                TF.name,
+                {
+                    "transforms": [
+                        {
+                            "timestamp": time,
+                            "parent_frame_id": BASE_FRAME,
+                            "child_frame_id": name,
+                            "translation": _xyz(pose.translation),
+                            "rotation": _quaternion(pose.rotation),
+                        }
+                        for name, pose in zip(LINK_FRAMES, placement.link_poses, strict=True)
+                    ]
+                },
+            )
+        ]
+        if frame.t_s >= self._next_arm_s:
+            self._next_arm_s = frame.t_s + self._arm_every_s
+            arm = _shape_entities(time, self._shapes, "arm")
+            out.append((SCENE_ARM.name, {"deletions": [], "entities": arm}))
+        obj = {
+            "pose": _pose(placement.object_position_m, placement.object_rotation),
+            "size": _xyz((OBJECT_SIZE_M,) * 3),
+            "color": _color(OBJECT_COLOR),
+        }
+        hand = []
+        if placement.hand_position_m is not None:
+            d = 2 * HAND_RADIUS_M
+            hand = [
+                {
+                    "pose": _pose(placement.hand_position_m, np.eye(3)),
+                    "size": _xyz((d, d, d)),
+                    "color": _color(HAND_COLOR),
+                }
+            ]
+        entities = [
+            *_shape_entities(time, list(fingers(placement.finger_gap_m)), "gripper"),
+            entity(time, BASE_FRAME, "object", False, cubes=[obj]),
+            entity(time, BASE_FRAME, "hand", False, spheres=hand),
+            entity(
+                time,
+                BASE_FRAME,
+                "contact_force",
+                False,
+                arrows=_arrow(placement.contact_force, CONTACT_COLOR),
+            ),
+            entity(time, BASE_FRAME, "pull", False, arrows=_arrow(placement.pull, PULL_COLOR)),
+        ]
+        out.append((SCENE_HANDOVER.name, {"deletions": [], "entities": entities}))
+        return out
+

@@ -1,0 +1,138 @@
+"""Where each thing of the scene is at one instant: links, fingers, object, hand, arrows.
+
+:func:`place` turns a :class:`~handover.view.frame.ViewFrame` into base-frame positions (the
+browser viewer and the Foxglove scene draw the same numbers):
+
+- the link frames from the measured joints (Pinocchio forward kinematics);
+- the object: between the fingertips while in the hand (``OBJECT_POINT_M`` on the flange's
+  z axis, where the simulated person touches it); where the fingers let it go once taken; on
+  the floor below that point once dropped;
+- the person's hand beside the object, on the person's side (away from the robot's base, or
+  ``person_direction_xy`` when the controller was configured with one), while any of their
+  actions acts or while they hold it;
+- the compensated contact force (what the person exerts on the object) as an arrow from the
+  object, ``FORCE_SCALE_M_PER_N`` long per newton; and the pull the release gate measures (the
+  horizontal force away from the robot) along the person's direction, while the gate reads.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from handover.view.arm_shapes import OBJECT_POINT_M, OBJECT_SIZE_M, ArmKinematics, finger_gap_m
+from handover.view.frame import ViewFrame
+
+#: Arrow length per newton of force [m/N]: 10 N is 15 cm.
+FORCE_SCALE_M_PER_N = 0.015
+#: Forces below this are not drawn [N] (the sensor's noise is about 0.15 N).
+MIN_ARROW_N = 0.5
+#: The hand's centre from the object's centre, towards the person [m].
+HAND_OFFSET_M = 0.06
+HAND_RADIUS_M = 0.035
+
+
+@dataclass(frozen=True, slots=True)
+class Arrow:
+    """An arrow from ``tail_m`` along ``vector_m`` (base frame [m]) for ``force_n`` newtons."""
+
+    tail_m: np.ndarray
+    vector_m: np.ndarray
+    force_n: float
+
+
+@dataclass(frozen=True, slots=True)
+class Placement:
+    """Base-frame poses of everything drawn at one instant; ``None``: not drawn now."""
+
+    link_poses: list[pin.SE3]  # link1 .. link6
+    finger_gap_m: float
+    object_position_m: np.ndarray
+    object_rotation: np.ndarray  # (3, 3)
+    hand_position_m: np.ndarray | None
+    contact_force: Arrow | None
+    pull: Arrow | None
+
+
+def _unit_xy(v: np.ndarray) -> np.ndarray | None:
+    n = math.hypot(float(v[0]), float(v[1]))
+    if not math.isfinite(n) or n < 1e-6:
+        return None
+    return np.array([v[0] / n, v[1] / n, 0.0])
+
+
+def _finite(v: np.ndarray) -> bool:
+    return bool(np.all(np.isfinite(v)))
+
+
+class Placer:
+    """Places a frame's things; keeps its own kinematics data (not thread-safe)."""
+
+    def __init__(
+        self,
+        kinematics: ArmKinematics | None = None,
+        person_direction_xy: tuple[float, float] | None = None,
+    ) -> None:
+        self.kinematics = kinematics or ArmKinematics()
+        self._person_xy = (
+            None
+            if person_direction_xy is None
+            else _unit_xy(np.array([person_direction_xy[0], person_direction_xy[1]]))
+        )
+        self._point = np.array(OBJECT_POINT_M, dtype=float)
+
+    def place(self, frame: ViewFrame) -> Placement:
+        """Where everything of ``frame`` is drawn (base frame)."""
+        q = np.array(frame.q_rad, dtype=float)
+        if not _finite(q):  # a faulty reading: draw the arm at rest rather than nowhere
+            q = np.zeros(6)
+        links = self.kinematics.link_poses(q)
+        flange = links[-1]
+        in_hand = frame.object_in_hand
+        if in_hand or frame.object_left_q_rad is None:
+            position = flange.act(self._point)
+            rotation = np.array(flange.rotation)
+        else:
+            left = self.kinematics.flange_pose(np.array(frame.object_left_q_rad, dtype=float))
+            position = left.act(self._point)
+            rotation = np.array(left.rotation)
+            if frame.object_dropped:
+                position = np.array([position[0], position[1], OBJECT_SIZE_M / 2])
+                rotation = np.eye(3)
+        towards_person = self._person_xy
+        if towards_person is None:
+            towards_person = _unit_xy(np.array(flange.translation))
+        hand = None
+        if (frame.person_acting or frame.person_holding) and towards_person is not None:
+            hand = position + HAND_OFFSET_M * towards_person
+        return Placement(
+            link_poses=links,
+            finger_gap_m=finger_gap_m(frame.gripper_opening, in_hand),
+            object_position_m=position,
+            object_rotation=rotation,
+            hand_position_m=hand,
+            contact_force=self._contact_arrow(frame, position),
+            pull=self._pull_arrow(frame, position, towards_person),
+        )
+
+    @staticmethod
+    def _contact_arrow(frame: ViewFrame, at_m: np.ndarray) -> Arrow | None:
+        force = np.array(frame.force_contact_base_n, dtype=float)
+        magnitude = float(np.linalg.norm(force))
+        if not math.isfinite(magnitude) or magnitude < MIN_ARROW_N:
+            return None
+        return Arrow(at_m, force * FORCE_SCALE_M_PER_N, magnitude)
+
+    @staticmethod
+    def _pull_arrow(
+        frame: ViewFrame, at_m: np.ndarray, towards_person: np.ndarray | None
+    ) -> Arrow | None:
+        if not frame.gate_engaged or frame.gate is None or towards_person is None:
+            return None
+        pull = frame.gate.get("pull_n")
+        if not isinstance(pull, int | float) or not math.isfinite(pull) or pull < MIN_ARROW_N:
+            return None
+        return Arrow(at_m, towards_person * float(pull) * FORCE_SCALE_M_PER_N, float(pull))

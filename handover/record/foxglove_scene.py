@@ -338,9 +338,7 @@ def _shape_primitive(shape: Shape) -> tuple[str, dict[str, Any]]:
     return "cubes", {"pose": pose, "size": size, "color": color}
 
 
-def _shape_entities(
-    time: dict[str, int], shapes: list[Shape], prefix: str
-) -> list[dict[str, Any]]:
+def _shape_entities(time: dict[str, int], shapes: list[Shape], prefix: str) -> list[dict[str, Any]]:
     """One frame-locked entity per frame holding ``shapes``."""
     by_frame: dict[str, dict[str, list[Any]]] = {}
     for shape in shapes:
@@ -459,4 +457,3 @@ class FoxgloveScene:
         ]
         out.append((SCENE_HANDOVER.name, {"deletions": [], "entities": entities}))
         return out
-

@@ -53,6 +53,9 @@ class ViewSetup:
     min_lift_n: float | None = None
     min_pull_n: float | None = None
     min_load_share: float | None = None
+    fast_lift_n: float | None = None
+    fast_rise_n: float | None = None
+    fast_window_s: float | None = None
     dwell_s: float | None = None
     person_direction_xy: tuple[float, float] | None = None
 
@@ -78,6 +81,9 @@ class ViewSetup:
             min_lift_n=number(gate.get("min_lift_n")),
             min_pull_n=number(gate.get("min_pull_n")),
             min_load_share=number(gate.get("min_load_share")),
+            fast_lift_n=number(gate.get("fast_lift_n")),
+            fast_rise_n=number(gate.get("fast_rise_n")),
+            fast_window_s=number(gate.get("fast_window_s")),
             dwell_s=number(gate.get("dwell_s")),
             person_direction_xy=vector(person, 2),
         )

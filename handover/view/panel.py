@@ -21,6 +21,9 @@ from handover.view.playback import PlayerClock
 from perception.gestures import LABELS
 
 BAR_CHARS = 20
+#: The panel's order from the top: the title, the playback controls, then the rest.
+TITLE_ORDER = -200.0
+PLAYBACK_ORDER = -100.0
 SPEEDS: tuple[str, ...] = ("0.1x", "0.25x", "0.5x", "1x", "2x", "4x")
 
 
@@ -39,12 +42,17 @@ def _number(value: Any, unit: str = "", digits: int = 2) -> str:
 
 
 def _against(name: str, value: Any, threshold: float | None, unit: str) -> str:
-    """``name value / threshold unit  bar`` (the bar full at the threshold)."""
+    """``name value / threshold unit bar`` (the bar full at the threshold)."""
     shown = _number(value)
     if threshold is None or threshold <= 0:
-        return f"{name:<6} {shown:>7} {unit}"
+        return f"{name:<5} {shown:>6} {unit}"
     fraction = float(value) / threshold if isinstance(value, int | float) else 0.0
-    return f"{name:<6} {shown:>7} / {threshold:.2f} {unit:<2} {bar(fraction, 12)}"
+    return f"{name:<5} {shown:>6} /{threshold:5.2f} {unit:<1} {bar(fraction, 10)}"
+
+
+def _kg(mass_kg: float) -> str:
+    """Two decimals, without a "-0.00" for an estimate a hair below zero."""
+    return f"{0.0 if abs(mass_kg) < 0.005 else mass_kg:.2f}"
 
 
 def object_status(frame: ViewFrame) -> str:
@@ -63,7 +71,7 @@ class StatePanel:
     def __init__(self, gui: viser.GuiApi, setup: ViewSetup) -> None:
         self._setup = setup
         title = f"**{setup.scenario}**" if setup.scenario else "**episode**"
-        self._title = gui.add_markdown(title)
+        self._title = gui.add_markdown(title, order=TITLE_ORDER)
         with gui.add_folder("Chart and gesture"):
             self._state = gui.add_markdown("")
             self._probabilities = gui.add_markdown("")
@@ -82,13 +90,15 @@ class StatePanel:
                 f"State: **{frame.chart_state or '-'}**",
                 f"Gesture: **{frame.gesture}**",
                 f"Gripper: {frame.gripper_state} ({frame.gripper_opening:.2f} open)",
-                f"Object: {object_status(frame)}; held mass {frame.held_mass_kg:.2f} kg",
+                f"Object: {object_status(frame)}; held mass {_kg(frame.held_mass_kg)} kg",
                 f"Person: {person}",
             ]
         )
         probs = frame.probabilities or {}
-        lines = [f"{label:<10} {bar(probs.get(label, 0.0))} {probs.get(label, 0.0):.2f}"
-                 for label in LABELS]
+        lines = [
+            f"{label:<10} {bar(probs.get(label, 0.0))} {probs.get(label, 0.0):.2f}"
+            for label in LABELS
+        ]
         self._probabilities.content = "```\n" + "\n".join(lines) + "\n```"
         self._gate.content = self._gate_text(frame)
 
@@ -98,10 +108,17 @@ class StatePanel:
             return "Not engaged yet: the gate reads once a grab is detected."
         lines = [
             _against("lift", gate.get("lift_n"), setup.min_lift_n, "N"),
+            _against("rise", gate.get("lift_rise_n"), setup.fast_rise_n, "N"),
             _against("pull", gate.get("pull_n"), setup.min_pull_n, "N"),
             _against("share", gate.get("load_share"), setup.min_load_share, ""),
             _against("held", gate.get("held_s"), setup.dwell_s, "s"),
         ]
+        fast = ""
+        if setup.fast_lift_n is not None and setup.fast_window_s is not None:
+            fast = (
+                f"A lift of {setup.fast_lift_n:.2f} N that rose by the *rise* within "
+                f"{setup.fast_window_s * 1000:.0f} ms counts too (a fast take).\n\n"
+            )
         verdict = "RELEASE" if gate.get("release") else "hold"
         condition = "met" if gate.get("condition") else "not met"
         when = "" if frame.gate_engaged else f" (last reading, at {frame.gate_t_s:.3f} s)"
@@ -109,6 +126,7 @@ class StatePanel:
             "```\n"
             + "\n".join(lines)
             + "\n```\n\n"
+            + fast
             + f"Grab held: {'yes' if gate.get('grab_held') else 'no'}; condition {condition}; "
             + f"**{verdict}**{when}"
         )
@@ -124,7 +142,7 @@ class PlaybackControls:
     def __init__(self, gui: viser.GuiApi, clock: PlayerClock) -> None:
         self.clock = clock
         self.lock = threading.Lock()
-        with gui.add_folder("Playback"):
+        with gui.add_folder("Playback", order=PLAYBACK_ORDER):  # first, under the title
             self.slider = gui.add_slider(
                 "time [s]",
                 min=0.0,
@@ -163,6 +181,6 @@ class PlaybackControls:
 
     def sync(self) -> None:
         """Show the clock's time on the slider and its state on the button."""
-        self.slider.value = round(self.clock.t_s, 3)
+        self.slider.value = round(self.clock.t_s, 3)  # type: ignore[misc]  # (viser has a setter)
         if (self.play.label == "Pause") != self.clock.playing:
             self._show_play_state()

@@ -26,8 +26,8 @@ import pinocchio as pin
 from handover.view.arm_shapes import OBJECT_POINT_M, OBJECT_SIZE_M, ArmKinematics, finger_gap_m
 from handover.view.frame import ViewFrame
 
-#: Arrow length per newton of force [m/N]: 10 N is 15 cm.
-FORCE_SCALE_M_PER_N = 0.015
+#: Arrow length per newton of force [m/N]: 5 N is 20 cm (a take lifts a few newtons).
+FORCE_SCALE_M_PER_N = 0.04
 #: Forces below this are not drawn [N] (the sensor's noise is about 0.15 N).
 MIN_ARROW_N = 0.5
 #: The hand's centre from the object's centre, towards the person [m].

@@ -32,10 +32,10 @@ from handover.view.placement import HAND_RADIUS_M, Arrow, Placer
 
 CONTACT_RGB = (0.85, 0.2, 0.15)
 PULL_RGB = (0.1, 0.65, 0.3)
-#: Where the browser's camera starts: beside the robot, the person's side in view, the arm
-#: left of the centre (the panel floats on the right) [m].
-CAMERA_POSITION_M = (1.45, -1.2, 0.95)
-CAMERA_LOOK_AT_M = (0.45, 0.1, 0.22)
+#: Where the browser's camera starts: from the side, the robot's base on the left and the
+#: handover pose in front of it (the panel floats on the right) [m].
+CAMERA_POSITION_M = (0.55, -1.65, 0.9)
+CAMERA_LOOK_AT_M = (0.55, 0.0, 0.25)
 CAMERA_FOV_RAD = float(np.deg2rad(50.0))
 
 
@@ -63,6 +63,10 @@ class HandoverScene:
         self.placer = Placer(self.kinematics, setup.person_direction_xy)
         scene = server.scene
         scene.set_up_direction("+z")
+        # No environment map: its HDR image costs software WebGL (no GPU) tens of seconds to
+        # prefilter; the default lights and an ambient light show the shapes as well.
+        scene.configure_environment_map(None)
+        scene.add_light_ambient("/ambient", intensity=1.0)
         scene.add_grid(
             "/floor",
             width=2.0,
@@ -79,9 +83,7 @@ class HandoverScene:
         for shape in arm_shapes(self.kinematics):
             self._add_shape(shape)
         self._fingers = [self._add_shape(s) for s in fingers(OBJECT_SIZE_M)]
-        self._object = scene.add_box(
-            "/object", color=OBJECT_COLOR, dimensions=(OBJECT_SIZE_M,) * 3
-        )
+        self._object = scene.add_box("/object", color=OBJECT_COLOR, dimensions=(OBJECT_SIZE_M,) * 3)
         self._hand = scene.add_icosphere(
             "/hand", radius=HAND_RADIUS_M, color=HAND_COLOR, visible=False
         )
@@ -153,8 +155,9 @@ class HandoverScene:
                 handle = self._links[name]
                 handle.position = np.array(pose.translation)
                 handle.wxyz = wxyz(pose.rotation)
-            for handle, shape in zip(self._fingers, fingers(placement.finger_gap_m), strict=True):
-                handle.position = shape.position_m
+            gap = placement.finger_gap_m
+            for finger, shape in zip(self._fingers, fingers(gap), strict=True):
+                finger.position = shape.position_m
             self._object.position = placement.object_position_m
             self._object.wxyz = wxyz(placement.object_rotation)
             self._hand.visible = placement.hand_position_m is not None

@@ -139,9 +139,7 @@ class HeadlessChromium:
     def click(self, x: float, y: float) -> None:
         """A left click at page coordinates (CSS pixels)."""
         for kind in ("mousePressed", "mouseReleased"):
-            self.page(
-                "Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left", clickCount=1
-            )
+            self.page("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left", clickCount=1)
 
     def close(self) -> None:
         ws = getattr(self, "_ws", None)

@@ -10,9 +10,10 @@ browser viewer and the Foxglove scene draw the same numbers):
 - the person's hand beside the object, on the person's side (away from the robot's base, or
   ``person_direction_xy`` when the controller was configured with one), while any of their
   actions acts or while they hold it;
-- the compensated contact force (what the person exerts on the object) as an arrow from the
-  object, ``FORCE_SCALE_M_PER_N`` long per newton; and the pull the release gate measures (the
-  horizontal force away from the robot) along the person's direction, while the gate reads.
+- the compensated contact force (what the person exerts on the object) as an arrow whose head
+  is at the object (a lift comes from below), ``FORCE_SCALE_M_PER_N`` long per newton; and the
+  pull the release gate measures (the horizontal force away from the robot) as an arrow from
+  the object towards the person, while the gate reads.
 """
 
 from __future__ import annotations
@@ -124,7 +125,8 @@ class Placer:
         magnitude = float(np.linalg.norm(force))
         if not math.isfinite(magnitude) or magnitude < MIN_ARROW_N:
             return None
-        return Arrow(at_m, force * FORCE_SCALE_M_PER_N, magnitude)
+        vector = force * FORCE_SCALE_M_PER_N
+        return Arrow(at_m - vector, vector, magnitude)  # its head at the object, pushing it
 
     @staticmethod
     def _pull_arrow(

@@ -10,7 +10,7 @@ feed). Nothing goes back to the episode.
 Run as a module, this is the viewer process of ``handover demo --view``
 (:mod:`handover.view.live` starts it): it reads the feed from ``--feed-fd``, reports its URL on
 ``--status-fd`` once it listens, follows the episode, then plays its log until it is ended
-(SIGINT or SIGTERM).
+(SIGINT or SIGTERM). It runs at a lower scheduling priority than the episode.
 """
 
 from __future__ import annotations
@@ -34,6 +34,8 @@ from handover.view.scene import HandoverScene
 
 #: Wall-clock seconds between two displayed frames.
 FRAME_PERIOD_S = 1.0 / 30.0
+#: The live viewer process's scheduling priority below the episode's (``nice``).
+VIEWER_NICENESS = 10
 
 
 class Viewer:
@@ -116,6 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--port", type=int, default=8080)
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate)
+    # A display: it yields the cores to the control loop and the log's writer.
+    os.nice(VIEWER_NICENESS)
     reader = FeedReader(args.feed_fd)
     viewer = Viewer(args.host, args.port, _read_setup(reader))
     try:

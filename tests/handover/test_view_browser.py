@@ -177,7 +177,8 @@ def test_the_page_draws_the_arm_and_the_slider_moves_it(
         _wait(arm_drawn, "the arm's links at t = 0")
 
         slider = _rect(browser, _SLIDER)
-        browser.click(slider["x"] + 0.97 * slider["w"], slider["y"] + slider["h"] / 2)
+        # Near the end: the release (the gate's verdict, the person's hand, the forces).
+        browser.click(slider["x"] + 0.92 * slider["w"], slider["y"] + slider["h"] / 2)
         _wait(lambda: (_shown_time(browser) or 0.0) > 0.8 * playback.duration_s, "the seek")
         t_s = _shown_time(browser)
         assert t_s is not None

@@ -125,6 +125,8 @@ def test_the_arrows_are_the_contact_force_and_the_gates_pull() -> None:
     np.testing.assert_allclose(
         placement.contact_force.vector_m, np.array([0.0, -4.0, 2.0]) * FORCE_SCALE_M_PER_N
     )
+    head = placement.contact_force.tail_m + placement.contact_force.vector_m
+    np.testing.assert_allclose(head, placement.object_position_m)  # it acts on the object
     np.testing.assert_allclose(placement.pull.vector_m, [0.0, -4.0 * FORCE_SCALE_M_PER_N, 0.0])
     np.testing.assert_allclose(placement.pull.tail_m, placement.object_position_m)
     # A gate reading from an earlier engaged spell is shown in the panel, not as an arrow.

@@ -121,10 +121,11 @@ def main() -> None:
     print(header + "  frames sent/dropped")
     for view, name in ((False, "without --view"), (True, "with --view")):
         r = runs[view]
+        cpu = [_median(r, "cycle_cpu_us", p) for p in ("p50", "p99", "max")]
+        wall = [_median(r, "cycle_time_us", p) for p in ("p99", "max")]
         print(
-            f"{name:<15} {_median(r, 'cycle_cpu_us', 'p50'):7.1f}  "
-            f"{_median(r, 'cycle_cpu_us', 'p99'):7.1f}  {_median(r, 'cycle_cpu_us', 'max'):7.1f}  "
-            f"{_median(r, 'cycle_time_us', 'p99'):8.1f}  {_median(r, 'cycle_time_us', 'max'):8.1f}  "
+            f"{name:<15} {cpu[0]:7.1f}  {cpu[1]:7.1f}  {cpu[2]:7.1f}  "
+            f"{wall[0]:8.1f}  {wall[1]:8.1f}  "
             f"{_median(r, 'over_budget'):5.0f}  {_median(r, 'rtf'):5.2f}  "
             f"{_median(r, 'sent'):.0f}/{_median(r, 'dropped'):.0f}"
         )

@@ -15,7 +15,9 @@ tubes and the wrist, by eye from the robot, as in the model's inertia stand-ins.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -60,11 +62,6 @@ class Shape:
     rotation: tuple[tuple[float, float, float], ...]
     color: tuple[float, float, float]
 
-    @property
-    def quaternion_xyzw(self) -> tuple[float, float, float, float]:
-        q = pin.Quaternion(np.array(self.rotation, dtype=float))
-        return (float(q.x), float(q.y), float(q.z), float(q.w))
-
 
 class ArmKinematics:
     """Base-frame poses of the link frames at a joint configuration, by Pinocchio.
@@ -83,9 +80,42 @@ class ArmKinematics:
         pin.framesForwardKinematics(model, data, np.asarray(q_rad, dtype=float))
         return [pin.SE3(data.oMf[i]) for i in self._ids]
 
+    def link_transforms(self, q_rad: np.ndarray) -> list[np.ndarray]:
+        """The same poses as 4x4 homogeneous transforms (base <- link) [m]: one conversion
+        from Pinocchio per frame, the form the viewers use on every frame."""
+        model, data = self.model.model, self._data
+        pin.framesForwardKinematics(model, data, np.asarray(q_rad, dtype=float))
+        return [data.oMf[i].homogeneous for i in self._ids]
+
     def flange_pose(self, q_rad: np.ndarray) -> pin.SE3:
         """The flange (``link6``) in the base frame at ``q_rad`` [rad]."""
         return self.link_poses(q_rad)[-1]
+
+
+def quaternion_xyzw(rotation: Any) -> tuple[float, float, float, float]:
+    """The unit quaternion (x, y, z, w) of a rotation matrix (3x3), w >= 0.
+
+    In plain floats (Shepperd's method): converting each matrix to an Eigen quaternion costs
+    more than the rest of a message."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = (
+        rotation.tolist() if isinstance(rotation, np.ndarray) else rotation
+    )
+    trace = m00 + m11 + m22
+    if trace > 0.0:
+        k = 0.5 / math.sqrt(trace + 1.0)
+        q = ((m21 - m12) * k, (m02 - m20) * k, (m10 - m01) * k, 0.25 / k)
+    elif m00 > m11 and m00 > m22:
+        k = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = (0.25 * k, (m01 + m10) / k, (m02 + m20) / k, (m21 - m12) / k)
+    elif m11 > m22:
+        k = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        q = ((m01 + m10) / k, 0.25 * k, (m12 + m21) / k, (m02 - m20) / k)
+    else:
+        k = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        q = ((m02 + m20) / k, (m12 + m21) / k, 0.25 * k, (m10 - m01) / k)
+    sign = -1.0 if q[3] < 0.0 else 1.0
+    norm = sign / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return (q[0] * norm, q[1] * norm, q[2] * norm, q[3] * norm)
 
 
 def _axis_rotation(direction: np.ndarray) -> np.ndarray:

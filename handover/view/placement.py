@@ -22,7 +22,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from handover.view.arm_shapes import OBJECT_POINT_M, OBJECT_SIZE_M, ArmKinematics, finger_gap_m
 from handover.view.frame import ViewFrame
@@ -49,7 +48,7 @@ class Arrow:
 class Placement:
     """Base-frame poses of everything drawn at one instant; ``None``: not drawn now."""
 
-    link_poses: list[pin.SE3]  # link1 .. link6
+    link_transforms: list[np.ndarray]  # link1 .. link6, 4x4 (base <- link) [m]
     finger_gap_m: float
     object_position_m: np.ndarray
     object_rotation: np.ndarray  # (3, 3)
@@ -58,15 +57,11 @@ class Placement:
     pull: Arrow | None
 
 
-def _unit_xy(v: np.ndarray) -> np.ndarray | None:
-    n = math.hypot(float(v[0]), float(v[1]))
+def _unit_xy(x: float, y: float) -> np.ndarray | None:
+    n = math.hypot(x, y)
     if not math.isfinite(n) or n < 1e-6:
         return None
-    return np.array([v[0] / n, v[1] / n, 0.0])
-
-
-def _finite(v: np.ndarray) -> bool:
-    return bool(np.all(np.isfinite(v)))
+    return np.array([x / n, y / n, 0.0])
 
 
 class Placer:
@@ -81,36 +76,42 @@ class Placer:
         self._person_xy = (
             None
             if person_direction_xy is None
-            else _unit_xy(np.array([person_direction_xy[0], person_direction_xy[1]]))
+            else _unit_xy(float(person_direction_xy[0]), float(person_direction_xy[1]))
         )
         self._point = np.array(OBJECT_POINT_M, dtype=float)
+        self._left: tuple[tuple[float, ...], np.ndarray] | None = None
+
+    def _flange_at(self, q_rad: tuple[float, ...]) -> np.ndarray:
+        """The flange's transform at ``q_rad`` (the last one asked for is kept)."""
+        if self._left is None or self._left[0] != q_rad:
+            transform = self.kinematics.link_transforms(np.array(q_rad, dtype=float))[-1]
+            self._left = (q_rad, transform)
+        return self._left[1]
 
     def place(self, frame: ViewFrame) -> Placement:
         """Where everything of ``frame`` is drawn (base frame)."""
         q = np.array(frame.q_rad, dtype=float)
-        if not _finite(q):  # a faulty reading: draw the arm at rest rather than nowhere
+        if not math.isfinite(float(q.sum())):  # a faulty reading: the arm at rest, not nowhere
             q = np.zeros(6)
-        links = self.kinematics.link_poses(q)
+        links = self.kinematics.link_transforms(q)
         flange = links[-1]
         in_hand = frame.object_in_hand
-        if in_hand or frame.object_left_q_rad is None:
-            position = flange.act(self._point)
-            rotation = np.array(flange.rotation)
-        else:
-            left = self.kinematics.flange_pose(np.array(frame.object_left_q_rad, dtype=float))
-            position = left.act(self._point)
-            rotation = np.array(left.rotation)
-            if frame.object_dropped:
-                position = np.array([position[0], position[1], OBJECT_SIZE_M / 2])
-                rotation = np.eye(3)
+        holder = flange
+        if not in_hand and frame.object_left_q_rad is not None:
+            holder = self._flange_at(frame.object_left_q_rad)
+        rotation = holder[:3, :3]
+        position = rotation @ self._point + holder[:3, 3]
+        if not in_hand and frame.object_dropped:
+            position = np.array([position[0], position[1], OBJECT_SIZE_M / 2])
+            rotation = np.eye(3)
         towards_person = self._person_xy
         if towards_person is None:
-            towards_person = _unit_xy(np.array(flange.translation))
+            towards_person = _unit_xy(float(flange[0, 3]), float(flange[1, 3]))
         hand = None
         if (frame.person_acting or frame.person_holding) and towards_person is not None:
             hand = position + HAND_OFFSET_M * towards_person
         return Placement(
-            link_poses=links,
+            link_transforms=links,
             finger_gap_m=finger_gap_m(frame.gripper_opening, in_hand),
             object_position_m=position,
             object_rotation=rotation,
@@ -121,11 +122,11 @@ class Placer:
 
     @staticmethod
     def _contact_arrow(frame: ViewFrame, at_m: np.ndarray) -> Arrow | None:
-        force = np.array(frame.force_contact_base_n, dtype=float)
-        magnitude = float(np.linalg.norm(force))
+        fx, fy, fz = frame.force_contact_base_n
+        magnitude = math.sqrt(fx * fx + fy * fy + fz * fz)
         if not math.isfinite(magnitude) or magnitude < MIN_ARROW_N:
             return None
-        vector = force * FORCE_SCALE_M_PER_N
+        vector = np.array([fx, fy, fz]) * FORCE_SCALE_M_PER_N
         return Arrow(at_m - vector, vector, magnitude)  # its head at the object, pushing it
 
     @staticmethod

@@ -10,6 +10,8 @@ six link poses, the finger gap, the object, the hand and the arrows, in one atom
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pinocchio as pin
 import viser
@@ -25,6 +27,7 @@ from handover.view.arm_shapes import (
     Shape,
     arm_shapes,
     fingers,
+    quaternion_xyzw,
 )
 from handover.view.feed import ViewSetup
 from handover.view.frame import ViewFrame
@@ -39,10 +42,10 @@ CAMERA_LOOK_AT_M = (0.55, 0.0, 0.25)
 CAMERA_FOV_RAD = float(np.deg2rad(50.0))
 
 
-def wxyz(rotation: np.ndarray) -> tuple[float, float, float, float]:
+def wxyz(rotation: Any) -> tuple[float, float, float, float]:
     """viser's (w, x, y, z) quaternion of a rotation matrix."""
-    q = pin.Quaternion(np.asarray(rotation, dtype=float))
-    return (float(q.w), float(q.x), float(q.y), float(q.z))
+    x, y, z, w = quaternion_xyzw(rotation)
+    return (w, x, y, z)
 
 
 def _node_name(shape: Shape) -> str:
@@ -136,14 +139,14 @@ class HandoverScene:
                 radius=shape.size_m[0] / 2,
                 height=shape.size_m[2],
                 color=shape.color,
-                wxyz=wxyz(np.array(shape.rotation)),
+                wxyz=wxyz(shape.rotation),
                 position=shape.position_m,
             )
         return scene.add_box(
             _node_name(shape),
             color=shape.color,
             dimensions=shape.size_m,
-            wxyz=wxyz(np.array(shape.rotation)),
+            wxyz=wxyz(shape.rotation),
             position=shape.position_m,
         )
 
@@ -151,10 +154,10 @@ class HandoverScene:
         """Move everything to where ``frame`` has it."""
         placement = self.placer.place(frame)
         with self.server.atomic():
-            for name, pose in zip(LINK_FRAMES, placement.link_poses, strict=True):
+            for name, transform in zip(LINK_FRAMES, placement.link_transforms, strict=True):
                 handle = self._links[name]
-                handle.position = np.array(pose.translation)
-                handle.wxyz = wxyz(pose.rotation)
+                handle.position = transform[:3, 3]
+                handle.wxyz = wxyz(transform[:3, :3])
             gap = placement.finger_gap_m
             for finger, shape in zip(self._fingers, fingers(gap), strict=True):
                 finger.position = shape.position_m

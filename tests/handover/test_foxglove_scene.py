@@ -124,12 +124,21 @@ def test_scene_entities_have_foxglove_fields_and_follow_the_episode(
     log = foxglove["log"]
     arm = foxglove["messages"]["/scene/arm"]
     scene = foxglove["messages"]["/scene/handover"]
-    assert 1 <= len(arm) <= log.duration_s + 1  # once a second
+    # Once a second, and when the fingers moved (the gripper closing on the object, opening).
+    assert log.duration_s <= len(arm) <= log.duration_s + 1 + len(log.gripper_t_s)
     assert len(scene) == len(foxglove["messages"]["/tf"])
     links = _entities(arm[0][1])
     assert {e["frame_id"] for e in links.values()} == {"base", *LINKS}
     assert all(e["frame_locked"] for e in links.values())
     assert sum(len(e["cylinders"]) for e in links.values()) == 11  # 6 links, 5 joints
+    assert len(links["gripper/link6"]["cubes"]) == 2  # the fingers
+    gaps = {
+        round(e["cubes"][0]["pose"]["position"]["y"], 4)
+        for _, m in arm
+        for e in m["entities"]
+        if e["id"] == "gripper/link6"
+    }
+    assert len(gaps) > 2  # they open and close
     for _, message in [arm[0], *scene]:
         assert message["deletions"] == []
         for entity in message["entities"]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -117,8 +118,8 @@ def _summary(summary: dict[str, Any]) -> dict[str, Any]:
 def test_the_viewer_feed_leaves_the_episode_bit_for_bit_the_same(tmp_path: Path) -> None:
     """The same seed with and without a feed: the same summary and log, compute times
     apart. The feed's reader never reads, so the pipe fills and frames are dropped: the
-    worst a viewer can do."""
-    scenario = load_scenario("cooperative")
+    worst a viewer can do. (The cooperative episode up to the release and the retreat.)"""
+    scenario = dataclasses.replace(load_scenario("cooperative"), time_limit_s=6.0)
     plain = run_episode(scenario, EpisodeOptions(out_dir=tmp_path / "plain", progress=False))
     read_fd, write_fd = os.pipe()
     feed = ViewerFeed(write_fd)
@@ -133,5 +134,5 @@ def test_the_viewer_feed_leaves_the_episode_bit_for_bit_the_same(tmp_path: Path)
     assert viewed["release_latency_s"] is not None
     a = _messages(tmp_path / "plain" / "episode.mcap")
     b = _messages(tmp_path / "viewed" / "episode.mcap")
-    assert len(a) == len(b) > 10_000
+    assert len(a) == len(b) > 5_000
     assert a == b

@@ -31,7 +31,7 @@ from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from handover.errors import HandoverError, UserError
-from handover.record import foxglove_scene, schemas
+from handover.record import foxglove_scene, foxglove_schemas, schemas
 from handover.record.background import WriterProcess
 from handover.record.cycle import CycleRecord
 from perception.gestures import LABELS, Gesture, GestureEvent
@@ -304,7 +304,7 @@ class EpisodeRecorder:
         self._writer.start(profile="", library="haptic-handover")
         self._channels: dict[str, int] = {}
         self._sequence: dict[str, int] = {}
-        for topic in (*schemas.TOPICS, *foxglove_scene.TOPICS):
+        for topic in (*schemas.TOPICS, *foxglove_schemas.TOPICS):
             schema_id = self._writer.register_schema(
                 topic.schema_name, "jsonschema", topic.schema_bytes()
             )

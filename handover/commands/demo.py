@@ -111,12 +111,10 @@ def run(args: argparse.Namespace) -> int:
 def _start_viewer(args: argparse.Namespace, scenario: Any) -> Any:
     """The live viewer for ``scenario`` (its handover pose, the gate's thresholds)."""
     from handover.episode import episode_metadata, load_controller_config
-    from handover.errors import UserError
     from handover.view.feed import ViewSetup
-    from handover.view.live import LiveViewer
+    from handover.view.live import LiveViewer, check_address
 
-    if not 0 <= args.view_port <= 65535:
-        raise UserError(f"--view-port {args.view_port}: expected 0..65535")
+    check_address(args.view_host, args.view_port, "--view-port")
     config = load_controller_config(args.config)
     setup = ViewSetup.from_metadata(episode_metadata(scenario, config))
     viewer = LiveViewer(setup, args.view_host, args.view_port)

@@ -35,11 +35,10 @@ def newest_log(root: Path = Path("runs")) -> Path | None:
 
 def run(args: argparse.Namespace) -> int:
     from handover.errors import UserError
-    from handover.view.live import require_viser
+    from handover.view.live import check_address, require_viser
 
     require_viser("handover view")
-    if not 0 <= args.port <= 65535:
-        raise UserError(f"--port {args.port}: expected 0..65535")
+    check_address(args.host, args.port)
     path = args.log or newest_log()
     if path is None:
         raise UserError("no LOG.mcap given and no runs/*/episode.mcap here")

@@ -15,19 +15,20 @@ import dataclasses
 import importlib.util
 import os
 import select
+import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-from handover.errors import HandoverError, UserError
+from handover.errors import UserError
 from handover.view.feed import ViewerFeed, ViewSetup
 
 #: Seconds to wait for the viewer process to listen (it imports viser first).
 START_TIMEOUT_S = 60.0
 
 
-class ViewerStartError(HandoverError):
+class ViewerStartError(UserError):
     """The viewer process did not start (its reason follows)."""
 
 
@@ -45,6 +46,21 @@ def _stderr_fd() -> int | None:
         return sys.stderr.fileno()
     except (AttributeError, OSError, ValueError):  # a replaced stderr (a test's capture)
         return subprocess.DEVNULL
+
+
+def check_address(host: str, port: int, flag: str = "--port") -> None:
+    """Raise a user error unless the viewer could listen on ``host``: viser tries the next port
+    again and again when it cannot bind, so a wrong host would hang it. A port in use is no
+    error (viser moves on to the next free one)."""
+    if not 0 <= port <= 65535:
+        raise UserError(f"{flag} {port}: expected 0..65535")
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+        family, kind, proto, _, address = infos[0]
+        with socket.socket(family, kind, proto) as probe:
+            probe.bind((address[0], 0))
+    except OSError as exc:
+        raise UserError(f"cannot serve the viewer on {host}: {exc.strerror or exc}") from None
 
 
 class LiveViewer:

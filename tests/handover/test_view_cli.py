@@ -21,8 +21,6 @@ from handover.world.scenario import load_scenario
 
 pytest.importorskip("viser", reason="the viewer needs the 'view' extra (pip install viser)")
 
-URL = re.compile(r"(http://127\.0\.0\.1:\d+)")
-
 
 def test_view_of_a_missing_log_is_one_line_and_exit_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -40,9 +38,12 @@ def test_view_without_a_log_and_no_runs_is_exit_2(
     assert "no LOG.mcap given" in capsys.readouterr().err
 
 
-def test_a_bad_port_is_exit_2(tmp_path: Path) -> None:
+def test_a_bad_port_or_host_is_exit_2(tmp_path: Path) -> None:
     assert main(["view", str(tmp_path / "x.mcap"), "--port", "70000"]) == 2
     assert main(["demo", "--view", "--view-port", "-1"]) == 2
+    # An address of no interface here (viser would try port after port on it, forever).
+    assert main(["view", str(tmp_path / "x.mcap"), "--host", "192.0.2.1"]) == 2
+    assert main(["view", str(tmp_path / "x.mcap"), "--host", "999.1.1.1"]) == 2
 
 
 def _wait_for(path: Path, pattern: re.Pattern[str], process: subprocess.Popen[Any]) -> str:

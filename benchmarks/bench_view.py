@@ -49,14 +49,16 @@ with connect(sys.argv[1], subprotocols=["viser-v" + viser.__version__], max_size
 
 
 class _OverBudget:
-    """Counts the cycles whose compute exceeded the budget (an observer: it only reads)."""
+    """Counts the cycles whose compute exceeded the budget, by the wall clock and by the
+    thread's CPU clock (an observer: it only reads)."""
 
     def __init__(self) -> None:
-        self.count = 0
+        self.wall = 0
+        self.cpu = 0
 
     def __call__(self, record: CycleRecord, outputs: ControllerOutputs) -> bool:
-        if record.compute_us > BUDGET_US:
-            self.count += 1
+        self.wall += record.compute_us > BUDGET_US
+        self.cpu += record.compute_cpu_us > BUDGET_US
         return False
 
 
@@ -76,7 +78,7 @@ def _run(scenario: Scenario, out: Path, view: bool, client: bool) -> dict[str, A
     options = EpisodeOptions(out_dir=out, progress=False, observer=over)
     if not view:
         summary = run_episode(scenario, options)
-        return {**summary, "over_budget": over.count, "sent": 0, "dropped": 0}
+        return {**summary, "over_wall": over.wall, "over_cpu": over.cpu, "sent": 0, "dropped": 0}
     config = load_controller_config(None)
     viewer = LiveViewer(ViewSetup.from_metadata(episode_metadata(scenario, config)), port=0)
     reader = _client(viewer.url) if client else None
@@ -90,7 +92,13 @@ def _run(scenario: Scenario, out: Path, view: bool, client: bool) -> dict[str, A
         if reader is not None:
             reader.terminate()
             reader.wait()
-    return {**summary, "over_budget": over.count, "sent": sent, "dropped": dropped}
+    return {
+        **summary,
+        "over_wall": over.wall,
+        "over_cpu": over.cpu,
+        "sent": sent,
+        "dropped": dropped,
+    }
 
 
 def _median(runs: list[dict[str, Any]], *keys: str) -> float:
@@ -117,8 +125,8 @@ def main() -> None:
                 out = Path(tmp) / f"{'view' if view else 'plain'}-{k}"
                 runs[view].append(_run(scenario, out, view, not args.no_client))
     print(f"{args.scenario}, median of {args.repeat} runs each (cycle compute in us)")
-    header = "mode            cpu p50  cpu p99  cpu max  wall p99  wall max  >1 ms   rtf"
-    print(header + "  frames sent/dropped")
+    header = "mode            cpu p50  cpu p99  cpu max  wall p99  wall max  >1 ms cpu/wall"
+    print(header + "    rtf  frames sent/dropped")
     for view, name in ((False, "without --view"), (True, "with --view")):
         r = runs[view]
         cpu = [_median(r, "cycle_cpu_us", p) for p in ("p50", "p99", "max")]
@@ -126,7 +134,8 @@ def main() -> None:
         print(
             f"{name:<15} {cpu[0]:7.1f}  {cpu[1]:7.1f}  {cpu[2]:7.1f}  "
             f"{wall[0]:8.1f}  {wall[1]:8.1f}  "
-            f"{_median(r, 'over_budget'):5.0f}  {_median(r, 'rtf'):5.2f}  "
+            f"{_median(r, 'over_cpu'):8.0f}/{_median(r, 'over_wall'):<5.0f}  "
+            f"{_median(r, 'rtf'):5.2f}  "
             f"{_median(r, 'sent'):.0f}/{_median(r, 'dropped'):.0f}"
         )
     same = all(

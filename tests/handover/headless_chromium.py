@@ -152,7 +152,11 @@ class HeadlessChromium:
             except subprocess.TimeoutExpired:
                 self._process.kill()
                 self._process.wait()
-        shutil.rmtree(self._profile, ignore_errors=True)
+        for _ in range(10):  # the browser's helper processes may still write a moment
+            shutil.rmtree(self._profile, ignore_errors=True)
+            if not Path(self._profile).exists():
+                break
+            time.sleep(0.2)
 
     def __enter__(self) -> HeadlessChromium:
         return self

@@ -76,12 +76,15 @@ def drive(
     recorder: Any = None,
     progress: Progress | None = None,
     observer: CycleObserver | None = None,
+    viewer: Any = None,
 ) -> None:
     """Zero the sensor at rest, then run the loop until the controller is done (plus a short
     tail for the log) or ``time_limit_s``, or until ``observer`` asks to stop. The same for
-    the simulated and the real arm. The loop runs in :func:`frozen_heap`."""
+    the simulated and the real arm. The loop runs in :func:`frozen_heap`. ``viewer``: the
+    live viewer's feed, handed every cycle's record after the recorder
+    (:attr:`handover.episode.EpisodeOptions.viewer`)."""
     with frozen_heap():
-        _drive(loop, clock, time_limit_s, tracker, world, recorder, progress, observer)
+        _drive(loop, clock, time_limit_s, tracker, world, recorder, progress, observer, viewer)
 
 
 def _drive(
@@ -93,6 +96,7 @@ def _drive(
     recorder: Any,
     progress: Progress | None,
     observer: CycleObserver | None,
+    viewer: Any = None,
 ) -> None:
     backend = loop.backend
     for _ in range(ZERO_CYCLES):
@@ -116,6 +120,8 @@ def _drive(
             progress.update(record, tracker.final_state, loop)
         if recorder is not None:
             recorder.write(record)
+        if viewer is not None:
+            viewer.write(record)
         if observer is not None and outputs is not None and observer(record, outputs):
             break
         backend.sync()

@@ -70,6 +70,10 @@ class EpisodeOptions:
     #: and the controller's outputs; returning True ends the episode there (the tuner's
     #: shared reference episodes). It only reads: the episode up to the stop is unchanged.
     observer: CycleObserver | None = field(default=None, repr=False, compare=False)
+    #: Handed every cycle's record after the recorder (``write(record)``): the live viewer's
+    #: feed (``handover.view.feed.ViewerFeed``), which never blocks and sends nothing back.
+    #: The caller owns it (closes it after the episode).
+    viewer: Any = field(default=None, repr=False, compare=False)
 
 
 def load_controller_config(path: Path | None) -> ControllerConfig:
@@ -108,6 +112,7 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
             recorder,
             progress,
             options.observer,
+            options.viewer,
         )
         wall_s = time.perf_counter() - wall_start
         summary = tracker.summary(loop, sim.steps * sim.period_s, wall_s)

@@ -26,6 +26,8 @@ COMMANDS: tuple[str, ...] = (
     "classify",
     "replay",
     "tune",
+    "ur_emulator",
+    "check_robot",
 )
 
 

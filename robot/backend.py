@@ -96,7 +96,11 @@ class Backend(Protocol):
     period_s: float
 
     def read(self) -> RobotState:
-        """The latest state (joints, raw wrist wrench in the sensor frame, gripper)."""
+        """The latest state (joints, raw wrist wrench in the sensor frame, gripper).
+
+        A real arm raises :class:`~robot.errors.RobotStopped` when its own controller has
+        stopped it (protective stop, program stopped) and
+        :class:`~robot.errors.BackendError` when the connection is lost."""
         ...
 
     def command_joints(self, q_target_rad: np.ndarray) -> None:

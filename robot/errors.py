@@ -42,5 +42,21 @@ class BackendError(RobotError):
     """The robot or its connection failed (not the user's input)."""
 
 
+class RobotStopped(BackendError):
+    """The arm's own controller stopped it: a protective or emergency stop, its program
+    stopped, its power or brakes. Not a lost connection (that is a plain BackendError).
+
+    ``kind`` is one of ``protective_stop``, ``emergency_stop``, ``safety`` (another safety
+    mode), ``program_stopped``, ``not_running`` (robot mode other than RUNNING); ``reason``
+    says what the controller reported. The application ends the episode in its safe stop:
+    the arm is already held by the controller, the gripper is not commanded again.
+    """
+
+    def __init__(self, kind: str, reason: str) -> None:
+        self.kind = kind
+        self.reason = reason
+        super().__init__(reason)
+
+
 class MissingExtraError(RobotUserError, ImportError):
     """An optional dependency (an extra such as ``real``) is not installed."""

@@ -201,7 +201,10 @@ def _run_connected(
     lost: str | None = None
     stopped: RobotStopped | None = None
     with connected as backend:
-        q0 = np.asarray(backend.read().q_rad)
+        try:
+            q0 = np.asarray(backend.read().q_rad)
+        except BackendError as exc:  # before anything moved: the robot is not ready
+            raise UserError(f"the UR5e at {ur.robot_ip} is not ready: {exc}") from exc
         home = tuple(float(v) for v in model.flange_pose(q0).translation)
         loop = build_loop(
             backend,

@@ -1,7 +1,8 @@
 """Grippers of the real UR5e: a Robotiq 2F over its URCap socket, or the tool digital outputs.
 
-NOT TESTED AGAINST A ROBOT OR A GRIPPER (see :mod:`robot.ur_rtde`); the Robotiq protocol is
-tested against a local server that speaks it.
+Not tested against a robot or a gripper (see :mod:`robot.ur_rtde`): the Robotiq protocol is
+tested against a local server that speaks it and against the UR controller emulator's URCap
+socket, the tool output through ur-rtde's ``RTDEIOInterface`` against the emulator.
 
 :class:`RobotiqSocketGripper` speaks the Robotiq URCap's ASCII protocol on port 63352, the
 way ur-rtde's ``robotiq_gripper`` example does: ``SET ACT 1``, ``SET POS n SPE s FOR f GTO 1``

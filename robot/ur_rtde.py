@@ -85,7 +85,10 @@ FIELDS = [
     "runtime_state",
     "robot_status_bits",
     "safety_status_bits",
+    "actual_digital_output_bits",
 ]
+#: Where the tool digital outputs sit in ``actual_digital_output_bits``.
+_TOOL_OUTPUT_BIT = 16
 ROBOT_MODE_RUNNING = 7
 SAFETY_NORMAL, SAFETY_REDUCED, SAFETY_PROTECTIVE_STOP = 1, 2, 3
 RUNTIME_PLAYING = 2
@@ -116,6 +119,8 @@ _ROBOT_MODE_NAMES = {
     7: "RUNNING",
 }
 _RUNTIME_NAMES = {0: "STOPPING", 1: "STOPPED", 2: "PLAYING", 3: "PAUSING", 4: "PAUSED"}
+#: How long the receive interface may take to see the control script running [s].
+_PROGRAM_START_TIMEOUT_S = 2.0
 #: How often a read waiting for a fresh package looks for it [s].
 _POLL_S = 5e-5
 #: How far the loop's time moves on when a read repeats the controller's last package [s].
@@ -307,11 +312,23 @@ class UrRtdeBackend(BackendContext):
         except Exception as exc:
             self.close()
             raise BackendError(f"cannot take control of the UR5e at {ip}: {exc}") from exc
+        # The two interfaces are two streams: the receive interface may not have seen the
+        # control script start yet when the control interface returns.
+        deadline = time.monotonic() + _PROGRAM_START_TIMEOUT_S
+        while int(self._rx.getRuntimeState()) != RUNTIME_PLAYING:
+            if time.monotonic() > deadline:
+                self.close()
+                raise BackendError(f"the control script did not start on the UR5e at {ip}")
+            time.sleep(0.002)
         try:
             if config.gripper == "robotiq":
                 self._robotiq = RobotiqSocketGripper(ip, config.robotiq)
             elif config.gripper == "tool_output":
-                self._tool = ToolOutputGripper(self._io, config.tool_output)
+                params = config.tool_output
+                bits = int(self._rx.getActualDigitalOutputBits())
+                level = bool(bits >> (_TOOL_OUTPUT_BIT + params.pin) & 1)
+                closed = level == params.closed_level  # as the output stands now
+                self._tool = ToolOutputGripper(self._io, params, closed=closed)
         except BaseException:
             self.close()
             raise

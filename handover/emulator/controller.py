@@ -17,7 +17,9 @@ the safety mode NORMAL.
 Modelled values: timestamp, joints (actual and target), TCP pose and speed (forward
 kinematics of the project's UR5e model), ``ft_raw_wrench`` (the simulated sensor, its frame),
 ``actual_TCP_force`` (the raw reading minus the zero taken by ``zeroFtSensor`` minus the
-gravity of the payload set on the controller, rotated into the base frame, about the TCP),
+wrench that holds the payload set on the controller: what the flange applies beyond the
+payload's weight, rotated into the base frame, about the TCP; the real controller's sign
+convention is one of the things only a robot shows),
 payload, modes and status bits, registers, digital outputs. Every other field has its RTDE
 type and a constant, plausible value (temperatures, voltages, currents).
 """

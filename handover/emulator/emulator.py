@@ -49,7 +49,7 @@ _LOG = logging.getLogger(__name__)
 #: A tick this late starts a ``stall`` event in the truth log [s].
 STALL_S = 0.02
 #: Lockstep: how long to wait for the client's next command before a wall-clock tick [s].
-LOCKSTEP_WAIT_S = 0.1
+LOCKSTEP_WAIT_S = 0.5
 TRUTH_LOG_NAME = "truth.jsonl"
 
 

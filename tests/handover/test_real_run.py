@@ -1,38 +1,42 @@
-"""``demo --backend ur`` without a robot: the errors a user sees before anything moves.
-
-ur-rtde is not installed here; a stand-in ``rtde_receive`` module refuses the connection as
-ur-rtde does (RuntimeError from its C++ core). Nothing here says how a real robot answers.
-"""
+"""``demo --backend ur``: the errors a user sees before anything moves, through the real
+ur-rtde (the episodes themselves are in ``test_ur_emulator_episode.py``)."""
 
 from __future__ import annotations
 
-import sys
-import types
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from handover.cli import main
 
-
-class _Refused:
-    def __init__(self, ip: str, frequency: float) -> None:
-        raise RuntimeError("Connection refused")
+pytest.importorskip("dashboard_client", reason="ur-rtde (the real extra) is not installed")
 
 
 def test_an_unreachable_robot_is_one_line_and_exit_2(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    tmp_path: Path,
+    free_loopback_address: str,
 ) -> None:
     monkeypatch.chdir(tmp_path)  # the default output folder is runs/ under the cwd
-    for name, attr in (
-        ("rtde_receive", "RTDEReceiveInterface"),
-        ("rtde_control", "RTDEControlInterface"),
-        ("rtde_io", "RTDEIOInterface"),
-    ):
-        module = types.ModuleType(name)
-        setattr(module, attr, _Refused)
-        monkeypatch.setitem(sys.modules, name, module)
-    assert main(["demo", "--backend", "ur", "--robot-ip", "192.0.2.7"]) == 2
+    ip = free_loopback_address  # nothing listens there: every port refuses
+    assert main(["demo", "--backend", "ur", "--robot-ip", ip]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "192.0.2.7" in err[0] and "Connection refused" in err[0]
+    assert len(err) == 1 and f"cannot reach the UR5e at {ip}" in err[0]
     assert not (tmp_path / "runs").exists()  # nothing written before the robot answers
+
+
+def test_a_robot_that_is_not_running_is_refused_before_anything_moves(
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    tmp_path: Path,
+    ur_emulator: Any,
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    emulator = ur_emulator(powered=False)
+    assert main(["demo", "--backend", "ur", "--robot-ip", emulator.config.host]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "robot mode POWER_OFF" in err[0] and "power the arm on" in err[0]
+    assert not emulator.snapshot()["program_running"]  # no control script was uploaded
+    assert not (tmp_path / "runs").exists()

@@ -1,15 +1,20 @@
-"""The real-arm backend without a robot: the missing-extra error (ur-rtde is not installed
-here: that path runs for real) and the configuration checks, also through TOML loading."""
+"""The real-arm backend: its configuration checks (also through TOML loading), the
+missing-extra error (where ur-rtde is not installed), and the backend itself through the real
+ur-rtde 1.6.5 against the project's UR controller emulator (see ``tests/conftest.py``)."""
 
 from __future__ import annotations
 
 import importlib.util
+from typing import Any
 
+import numpy as np
 import pytest
 
 from handover.config import from_mapping
 from handover.errors import USER_ERRORS, ConfigError
-from robot.errors import MissingExtraError, ParameterError, RobotUserError
+from robot.backend import GripperState
+from robot.errors import BackendError, MissingExtraError, ParameterError, RobotUserError
+from robot.ur_gripper import ToolOutputParams
 from robot.ur_rtde import INSTALL_HINT, UrRtdeBackend, UrRtdeConfig, check_robot_address
 
 UR_RTDE_INSTALLED = importlib.util.find_spec("rtde_control") is not None
@@ -54,6 +59,9 @@ def test_bad_robot_addresses(address: object) -> None:
         ("max_step_rad", 1.0),
         ("max_step_rad", float("nan")),
         ("gripper", "magnet"),
+        ("pacing", "sometimes"),
+        ("realtime_priority", 100),
+        ("fresh_wait_s", 0.01),
     ],
 )
 def test_out_of_range_settings_are_refused(field: str, value: object) -> None:
@@ -66,6 +74,7 @@ def test_defaults_are_the_documented_servo_settings() -> None:
     assert config.period_s == pytest.approx(0.002)
     assert config.lookahead_time_s == 0.03 and config.servo_gain == 300.0
     assert config.gripper == "robotiq" and config.robotiq.port == 63352
+    assert config.pacing == "stream" and config.realtime_priority == 0
 
 
 def test_config_loads_from_toml_tables_with_nested_gripper_settings() -> None:
@@ -85,120 +94,95 @@ def test_config_loads_from_toml_tables_with_nested_gripper_settings() -> None:
         from_mapping(UrRtdeConfig, {"gripper": "none"}, source="ur.toml", prefix="ur")
 
 
-# --- our side of the ur-rtde calls, against stand-in modules --------------------------
-# ur-rtde is not installed here. These stand-ins record what the backend asks of it; they
-# say nothing about how a real controller answers (that is untested, see docs/recording.md).
+# --- the backend through ur-rtde against the emulator ---------------------------------
+
+rtde_control = pytest.importorskip("rtde_control")
 
 
-class _Receive:
-    def __init__(self, ip: str, frequency: float) -> None:
-        if ip == "10.9.9.9":
-            raise RuntimeError("Connection refused")  # what ur-rtde raises from C++
-        self.t = 1000.0
-        self.disconnected = False
-
-    def isConnected(self) -> bool:
-        return True
-
-    def isProtectiveStopped(self) -> bool:
-        return False
-
-    def isEmergencyStopped(self) -> bool:
-        return False
-
-    def getTimestamp(self) -> float:
-        return self.t
-
-    def getActualQ(self) -> list[float]:
-        return [0.0, -1.5, 1.5, -1.5, -1.5, 0.0]
-
-    def getActualQd(self) -> list[float]:
-        return [0.0] * 6
-
-    def getFtRawWrench(self) -> list[float]:
-        return [1.0, 2.0, -9.0, 0.1, 0.2, 0.3]
-
-    def disconnect(self) -> None:
-        self.disconnected = True
-
-
-class _Control:
-    def __init__(self, ip: str, frequency: float) -> None:
-        self.calls: list[tuple[str, tuple[object, ...]]] = []
-
-    def __getattr__(self, name: str) -> object:
-        def call(*args: object) -> object:
-            self.calls.append((name, args))
-            return True
-
-        return call
-
-
-@pytest.fixture
-def stand_in_rtde(monkeypatch: pytest.MonkeyPatch) -> None:
-    import sys
-    import types
-
-    for name, attrs in (
-        ("rtde_receive", {"RTDEReceiveInterface": _Receive}),
-        ("rtde_control", {"RTDEControlInterface": _Control}),
-        ("rtde_io", {"RTDEIOInterface": object}),
-    ):
-        module = types.ModuleType(name)
-        for key, value in attrs.items():
-            setattr(module, key, value)
-        monkeypatch.setitem(sys.modules, name, module)
-
-
-def test_unreachable_robot_raises_backend_error_with_its_ip(stand_in_rtde: None) -> None:
-    from robot.errors import BackendError
-
-    with pytest.raises(BackendError, match=r"10\.9\.9\.9"):
-        UrRtdeBackend(UrRtdeConfig(robot_ip="10.9.9.9", gripper="none"))
-
-
-def test_read_command_sync_and_close_call_ur_rtde_as_documented(stand_in_rtde: None) -> None:
-    import numpy as np
-
-    from robot.errors import BackendError
-
-    class Pacer:
-        waits = 0
-
-        def wait(self) -> float:
-            Pacer.waits += 1
-            return -0.001  # this cycle overran by 1 ms
-
-    with UrRtdeBackend(UrRtdeConfig(robot_ip="192.168.1.10", gripper="none")) as arm:
-        ctl = arm._ctl
+def _until(predicate: Any, arm: UrRtdeBackend, cycles: int = 1000) -> bool:
+    """Run cycles (read, hold the joints, sync) until ``predicate()``; False if it never was."""
+    for _ in range(cycles):
         state = arm.read()
-        assert state.t_s == 0.0
-        np.testing.assert_array_equal(state.wrench_sensor, [1.0, 2.0, -9.0, 0.1, 0.2, 0.3])
-        target = state.q_rad + 0.001
-        arm.command_joints(target)
-        name, args = ctl.calls[-1]
-        assert name == "servoJ"
-        assert args == (target.tolist(), 0.0, 0.0, 0.002, 0.03, 300.0)
-        with pytest.raises(BackendError, match="refusing a servo target"):
-            arm.command_joints(target + 0.5)  # a jump never reaches the arm
-        assert ctl.calls[-1][0] == "servoJ" and len([c for c in ctl.calls if c[0] == "servoJ"]) == 1
+        arm.command_joints(state.q_rad if arm._last_target is None else arm._last_target)
         arm.sync()
-        assert [c[0] for c in ctl.calls[-2:]] == ["waitPeriod", "initPeriod"]
-        arm.set_payload(0.8, np.array([0.0, 0.0, 0.06]))
-        assert ctl.calls[-1] == ("setPayload", (0.8, [0.0, 0.0, 0.06]))
+        if predicate():
+            return True
+    return False
+
+
+def test_the_backend_reads_servos_and_closes_the_robotiq_gripper(ur_emulator: Any) -> None:
+    emulator = ur_emulator()
+    config = UrRtdeConfig(robot_ip=emulator.config.host)  # Robotiq over the URCap socket
+    with UrRtdeBackend(config) as arm:
+        state = arm.read()
+        assert 0.0 <= state.t_s < 0.1 and state.q_rad.tolist() == emulator.snapshot()["q"]
+        assert state.gripper is GripperState.OPEN
+        times = []
+        for i in range(1, 51):  # 0.05 rad on joint 5 in 0.1 s: one fresh package a cycle
+            arm.command_joints(state.q_rad + np.r_[0, 0, 0, 0, 0, 0.001 * i])
+            arm.sync()
+            times.append(arm.read().t_s)
+        # The controller's clock, never a repeated package; once the emulator's lockstep has
+        # taken over (a tick or two after the first servo command), one 2 ms tick a command.
+        assert min(np.diff(times)) > 0.0019
+        assert np.allclose(np.diff(times[-40:]), 0.002)
+        assert emulator.snapshot()["target_q"][5] == pytest.approx(state.q_rad[5] + 0.05)
+        with pytest.raises(BackendError, match="refusing a servo target"):
+            arm.command_joints(state.q_rad + 0.5)  # a jump never reaches the arm
+        arm.set_gripper(True)
+        assert _until(lambda: arm.read().gripper is GripperState.CLOSED, arm)
+        snap = emulator.snapshot()
+        assert snap["gripper_closed_cmd"] and snap["object_attached"]
+        arm.set_payload(1.4, np.array([0.0, 0.0, 0.06]))
+        arm.zero_ft_sensor()
+        snap = emulator.snapshot()
+        assert snap["payload_kg"] == pytest.approx(1.4) and any(snap["ft_zero"])
         with pytest.raises(ParameterError, match="mass_kg"):
             arm.set_payload(9.0, np.zeros(3))
-        arm.zero_ft_sensor()
-        assert ctl.calls[-1][0] == "zeroFtSensor"
-        arm._rx.getActualQd = lambda: []  # what a dropped stream returns
-        with pytest.raises(BackendError, match="no complete state"):
-            arm.read()
-    assert [c[0] for c in ctl.calls[-3:]] == ["servoStop", "stopScript", "disconnect"]
+    assert not emulator.snapshot()["program_running"]  # servoStop and stopScript on close
+    assert emulator.snapshot()["gripper_closed_cmd"]  # close never opens the gripper
     arm.close()  # twice is fine
     with pytest.raises(BackendError, match="closed"):
         arm.read()
-    paced = UrRtdeBackend(UrRtdeConfig(robot_ip="192.168.1.10", gripper="none"), pacer=Pacer())
-    paced.sync()
-    assert paced.last_slack_s == -0.001
-    paced.close()
-    assert Pacer.waits == 1 and "waitPeriod" not in [c[0] for c in paced._ctl.calls]
+
+
+def test_a_controller_stop_is_robot_stopped_and_a_cut_link_a_backend_error(
+    ur_emulator: Any,
+) -> None:
+    from robot.errors import RobotStopped
+
+    emulator = ur_emulator()
+    with UrRtdeBackend(UrRtdeConfig(robot_ip=emulator.config.host, gripper="none")) as arm:
+        arm.read()
+        emulator.call("protective_stop", "a collision (test)")
+        with pytest.raises(RobotStopped, match="protective stop") as info:
+            _until(lambda: False, arm, cycles=200)
+        assert info.value.kind == "protective_stop"
+    cut = ur_emulator()
+    with UrRtdeBackend(UrRtdeConfig(robot_ip=cut.config.host, gripper="none")) as arm:
+        arm.read()
+        cut.call("network_loss")
+        with pytest.raises(BackendError, match="lost the RTDE connection|no new RTDE data"):
+            _until(lambda: False, arm, cycles=500)
+
+
+def test_a_powered_off_robot_is_refused_before_anything_is_uploaded(ur_emulator: Any) -> None:
+    emulator = ur_emulator(powered=False)
+    with pytest.raises(BackendError, match="robot mode POWER_OFF.*power the arm on"):
+        UrRtdeBackend(UrRtdeConfig(robot_ip=emulator.config.host, gripper="none"))
+    assert not emulator.snapshot()["program_running"]
+
+
+def test_the_tool_output_gripper_drives_the_emulated_gripper(ur_emulator: Any) -> None:
+    emulator = ur_emulator()
+    config = UrRtdeConfig(
+        robot_ip=emulator.config.host,
+        gripper="tool_output",
+        tool_output=ToolOutputParams(actuation_s=0.1),
+    )
+    with UrRtdeBackend(config) as arm:
+        arm.read()
+        arm.set_gripper(True)
+        assert _until(lambda: emulator.snapshot()["tool_do"] == 1, arm, cycles=200)
+        assert _until(lambda: emulator.snapshot()["gripper"] == "closed", arm)
+        assert arm.read().gripper is GripperState.CLOSED

@@ -58,7 +58,7 @@ from handover.world.scenario import Scenario, load_scenario
 from robot.errors import BackendError, RobotStopped
 from robot.model import ROBOTIQ_2F85, UR5eModel
 from robot.ur_preflight import emulator_scenario, read_dashboard
-from robot.ur_rtde import UrRtdeBackend, UrRtdeConfig, set_realtime_priority
+from robot.ur_rtde import UrRtdeBackend, UrRtdeConfig, import_ur_rtde, set_realtime_priority
 
 
 class _StreamPaced:
@@ -168,6 +168,7 @@ def run_real(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     config = load_controller_config(args.config)
     ur = load_ur_config(args.ur_config, args.robot_ip)
+    import_ur_rtde()  # without the real extra: the one line that says how to install it
     emulated = check_scenario(args.robot_ip, scenario.name)
     model = UR5eModel(tool=ROBOTIQ_2F85)
     deadline = DeadlineClock(ur.period_s) if ur.pacing == "period" else None

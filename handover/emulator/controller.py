@@ -26,6 +26,7 @@ type and a constant, plausible value (temperatures, voltages, currents).
 
 from __future__ import annotations
 
+import collections
 import math
 import re
 import threading
@@ -79,6 +80,8 @@ _JOINT_RUNNING, _JOINT_POWER_OFF, _JOINT_IDLE = 253, 239, 255
 UNLOCK_DELAY_S = 5.0
 #: Deceleration of the servo target on a protective stop or a program stop [rad/s^2].
 STOP_DECELERATION_RAD_S2 = 10.0
+#: Ticks of raw readings ``zeroFtSensor`` averages (50 ms).
+ZERO_TICKS = 25
 #: World ticks between two ``sample`` lines of the truth log (0.1 s).
 SAMPLE_TICKS = 50
 
@@ -190,6 +193,7 @@ class EmulatedController:
         self._getters = self._make_getters()
         self._cache: dict[str, Any] = {}
         self._kinematics: dict[str, Any] = {}
+        self._recent_raw: collections.deque[np.ndarray] = collections.deque(maxlen=ZERO_TICKS)
         self.world: EmulatedWorld
         self.motion: JointMotion
         self._grasp_t: float | None = None
@@ -207,6 +211,7 @@ class EmulatedController:
                 "target": self.world.model.model.createData(),
             }
             self.ft_zero = np.zeros(6)
+            self._recent_raw.clear()
             self._grasp_t = None
             self._fired: set[int] = set()
             self._cache = {}
@@ -237,6 +242,7 @@ class EmulatedController:
                     self._program_ended(program.error or "the script ended")
             target = self.motion.step()
             self.world.step(target)
+            self._recent_raw.append(np.asarray(self.world.state().wrench_sensor, dtype=float))
             if self._grasp_t is None and self.world.sim.truth.object_attached:
                 self._grasp_t = self.world.t_s
             if self.ticks % SAMPLE_TICKS == 0:
@@ -407,8 +413,9 @@ class EmulatedController:
         self.out_int[index] = int(value)
 
     def zero_ft_sensor(self) -> None:
-        """Zero ``actual_TCP_force`` at the current reading (``ft_raw_wrench`` stays raw)."""
-        raw = np.asarray(self.world.state().wrench_sensor, dtype=float)
+        """Zero ``actual_TCP_force`` at the reading of the last :data:`ZERO_TICKS` ticks
+        (their mean: one sample's noise would stay in the zero); ``ft_raw_wrench`` stays raw."""
+        raw = np.mean(self._recent_raw, axis=0) if self._recent_raw else np.zeros(6)
         self.ft_zero = raw - self._payload_wrench_sensor()
         self.report("ft_sensor_zeroed", raw=raw)
 

@@ -274,8 +274,9 @@ class UrEmulator:
         s = self.controller.scenario
         version = self.controller.identity.polyscope_version
         log = f"; truth log {self.truth_path}" if self.truth_path else ""
+        clock = "lockstep with a servo stream" if self.config.lockstep else "free-running"
         return (
             f"UR e-Series controller emulator (PolyScope {version}) on {self.config.host}: "
             f"dashboard 29999, RTDE 30004, script 30003/30002, Robotiq 63352; scenario "
-            f"{s.name} (seed {s.seed}){log}"
+            f"{s.name} (seed {s.seed}); clock {clock}{log}"
         )

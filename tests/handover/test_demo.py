@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -68,9 +69,12 @@ def test_bad_scenario_is_one_line_and_exit_2(
 
 
 def test_real_backend_without_the_extra_is_a_clear_error(
-    capsys: pytest.CaptureFixture[str],
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    # ur-rtde (the `real` extra) is not installed here: one line naming the install command.
+    # Without ur-rtde (the `real` extra; here its modules made unimportable): one line naming
+    # the install command.
+    for module in ("rtde_control", "rtde_receive", "rtde_io", "dashboard_client"):
+        monkeypatch.setitem(sys.modules, module, None)
     assert main(["demo", "--backend", "ur", "--robot-ip", "127.0.0.1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "haptic-handover[real]" in err[0]

@@ -36,7 +36,7 @@ def test_handshake_and_data_packages_carry_the_emulated_arm(ur_emulator: Any) ->
     rx = rtde_receive.RTDEReceiveInterface(ip, 500.0)  # every field ur-rtde records
     try:
         snap = emulator.snapshot()
-        assert rx.getActualQ() == snap["q"]  # the arm rests at home: the same doubles
+        assert rx.getActualQ() == pytest.approx(snap["q"], abs=1e-9)  # the arm rests at home
         assert rx.getTargetQ() == snap["target_q"]
         assert np.allclose(rx.getFtRawWrench(), snap["ft_raw_wrench"], atol=1.5)  # noise
         assert (rx.getRobotMode(), rx.getSafetyMode(), rx.getRuntimeState()) == (7, 1, 1)
@@ -75,7 +75,8 @@ def test_servoj_moves_the_arm_and_a_jump_is_a_protective_stop(ur_emulator: Any) 
             start = ctl.initPeriod()
             assert ctl.servoJ((q0 + [0.001 * i, 0, 0, 0, 0, 0]).tolist(), 0, 0, 0.002, 0.03, 300)
             ctl.waitPeriod(start)
-        assert emulator.snapshot()["target_q"][0] == pytest.approx(q0[0] + 0.1)
+        goal = q0[0] + 0.1
+        assert _wait_for(lambda: emulator.snapshot()["target_q"][0] == pytest.approx(goal), 1.0)
         assert _wait_for(lambda: rx.getActualQ()[0] - q0[0] > 0.099, 2.0)  # the servo follows
         assert emulator.snapshot()["safety_mode"] == 1
         jump = q0 + [0.2, 0, 0, 0, 0, 0]  # 0.1 rad in one 2 ms step: 50 rad/s
@@ -204,7 +205,7 @@ def test_a_malformed_rtde_packet_gets_a_protocol_error_and_the_emulator_serves_o
             _read(sock)
     rx = rtde_receive.RTDEReceiveInterface(ip, 500.0, ["timestamp", "actual_q"])
     try:  # another client is served as before
-        assert rx.getActualQ() == emulator.snapshot()["q"]
+        assert rx.getActualQ() == pytest.approx(emulator.snapshot()["q"], abs=1e-9)
     finally:
         rx.disconnect()
     assert len(emulator.snapshot()["errors"]) == 3

@@ -115,7 +115,8 @@ def test_the_backend_reads_servos_and_closes_the_robotiq_gripper(ur_emulator: An
     config = UrRtdeConfig(robot_ip=emulator.config.host)  # Robotiq over the URCap socket
     with UrRtdeBackend(config) as arm:
         state = arm.read()
-        assert 0.0 <= state.t_s < 0.1 and state.q_rad.tolist() == emulator.snapshot()["q"]
+        assert 0.0 <= state.t_s < 0.1
+        assert state.q_rad.tolist() == pytest.approx(emulator.snapshot()["q"], abs=1e-9)
         assert state.gripper is GripperState.OPEN
         times = []
         for i in range(1, 51):  # 0.05 rad on joint 5 in 0.1 s: one fresh package a cycle

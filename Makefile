@@ -14,7 +14,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev,view]'
+	$(BIN)/pip install --quiet -e '.[dev,view,real]'
 	touch $(STAMP)
 
 setup: $(STAMP)

@@ -27,6 +27,8 @@ COMMANDS: tuple[str, ...] = (
     "replay",
     "tune",
     "view",
+    "ur_emulator",
+    "check_robot",
 )
 
 

@@ -38,15 +38,12 @@ from handover.episode_files import finish_outputs, make_out_dir, open_recorder
 from handover.episode_tracker import EpisodeTracker
 from handover.loop import Compensator, HandoverLoop, rotation_from_rpy
 from handover.progress import Progress
-from handover.world.person import SimulatedPerson
-from handover.world.scenario import Scenario, away_from_robot
-from handover.world.sim_params import load_sim_params
-from handover.world.sim_world import FaultSchedule, SimWorld, episode_rngs, payload_truth
+from handover.world.scenario import Scenario
+from handover.world.sim_world import build_sim_world
 from perception.detector import GestureDetector
 from robot.backend import Backend
 from robot.ik import solve_ik
 from robot.model import ROBOTIQ_2F85, InertialParams, UR5eModel
-from robot.sim.backend import SimUR5e
 from robot.trajectory import MotionLimits
 
 #: Where the object is picked and the arm retreats to: flange position, base frame [m].
@@ -76,6 +73,12 @@ class EpisodeOptions:
     viewer: Any = field(default=None, repr=False, compare=False)
 
 
+def home_configuration(model: UR5eModel, rotation_base: np.ndarray) -> np.ndarray:
+    """The joint configuration [rad] that puts the flange at :data:`HOME_POSITION_M` with the
+    orientation ``rotation_base`` (3x3, base frame), elbow up."""
+    return solve_ik(model, pin.SE3(rotation_base, np.array(HOME_POSITION_M)), HOME_SEED_RAD)
+
+
 def load_controller_config(path: Path | None) -> ControllerConfig:
     """The controller configuration from ``path`` or the shipped ``controller.toml``."""
     return load_dataclass(ControllerConfig, path or SIM_CONFIGS / "controller.toml")
@@ -85,16 +88,10 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
     """Run ``scenario`` and return its summary (the ``summary.json`` keys)."""
     options = options or EpisodeOptions()
     config = options.controller or load_controller_config(options.config_path)
-    params = load_sim_params(overrides=scenario.sensor)
-    sim_rng, person_rng = episode_rngs(scenario)
-
     model = UR5eModel(tool=ROBOTIQ_2F85)
     rotation = rotation_from_rpy(scenario.handover.orientation_rpy)
-    q_home = solve_ik(model, pin.SE3(rotation, np.array(HOME_POSITION_M)), HOME_SEED_RAD)
-    sim = SimUR5e(params, payload_truth(scenario), sim_rng, q_home)
-    away = away_from_robot(scenario.handover.position_m, "handover.position_m")
-    person = SimulatedPerson(scenario.taker, person_rng, scenario.payload.mass_kg, away)
-    world = SimWorld(sim, model, person, FaultSchedule(scenario.faults))
+    world = build_sim_world(scenario, model, home_configuration(model, rotation))
+    sim = world.sim
     loop = build_loop(sim, model, config, scenario.handover.position_m, rotation)
     out_dir = make_out_dir(options.out_dir, scenario.name) if options.write else None
     recorder = open_recorder(out_dir)

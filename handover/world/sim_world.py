@@ -17,7 +17,8 @@ import pinocchio as pin
 from behaviors.states import ChartState
 from handover.record.cycle import CycleRecord
 from handover.world.person import PersonTruth, SimulatedPerson
-from handover.world.scenario import FaultSpec, Phase, Scenario
+from handover.world.scenario import FaultSpec, Phase, Scenario, away_from_robot
+from handover.world.sim_params import load_sim_params
 from robot.model import InertialParams, UR5eModel
 from robot.sim.backend import SimUR5e
 
@@ -41,6 +42,18 @@ def episode_rngs(scenario: Scenario) -> tuple[np.random.Generator, np.random.Gen
     """The simulator's and the person's generators, spawned from the scenario's seed."""
     sim_rng, person_rng = np.random.default_rng(scenario.seed).spawn(2)
     return sim_rng, person_rng
+
+
+def build_sim_world(scenario: Scenario, model: UR5eModel, q_start_rad: np.ndarray) -> SimWorld:
+    """The simulated UR5e (at ``q_start_rad``, carrying the scenario's object as its truth),
+    the scenario's person and its fault schedule: the world of one episode, whether the loop
+    runs in-process (:func:`handover.episode.run_episode`) or through the UR emulator."""
+    params = load_sim_params(overrides=scenario.sensor)
+    sim_rng, person_rng = episode_rngs(scenario)
+    sim = SimUR5e(params, payload_truth(scenario), sim_rng, q_start_rad)
+    away = away_from_robot(scenario.handover.position_m, "handover.position_m")
+    person = SimulatedPerson(scenario.taker, person_rng, scenario.payload.mass_kg, away)
+    return SimWorld(sim, model, person, FaultSchedule(scenario.faults))
 
 
 class FaultSchedule:
@@ -118,19 +131,25 @@ class SimWorld:
         return self._truth
 
     def after_cycle(self, record: CycleRecord) -> None:
-        """Act for the coming period: start phases, inject faults, apply the person's forces."""
-        sim, person, t = self.sim, self.person, record.t_s
+        """Act for the coming period after the loop's cycle: the phase its chart state starts,
+        the faults, the person's forces (:meth:`act`)."""
         state = record.chart_state
-        if state is not None and state in _PHASE_OF_STATE:
-            phase = _PHASE_OF_STATE[state]
-            person.phase_started(phase, t)
-            self.phase_start.setdefault(phase, t)
+        phase = _PHASE_OF_STATE.get(state) if state is not None else None
+        self.act(record.t_s, record.q_rad, phase)
+
+    def act(self, t_s: float, q_rad: np.ndarray, phase_started: Phase | None = None) -> None:
+        """Act for the period after ``t_s`` [s] with the arm at ``q_rad`` [rad]: start the
+        person's ``phase_started`` (if any), inject due faults, apply the person's forces."""
+        sim, person, t = self.sim, self.person, t_s
+        if phase_started is not None:
+            person.phase_started(phase_started, t)
+            self.phase_start.setdefault(phase_started, t)
         self.faults.step(t, self.phase_start, sim)
         # The person's truth at t, as the record has it (it changes only in their step).
         known = self._person_truth
         truth = known[1] if known is not None and known[0] == t else person.truth(t)
         sim.set_person_holding(truth.holding)
-        self._q_rad = record.q_rad
+        self._q_rad = q_rad
         forces, points = person.step(t, self._rotation)
         if forces.shape[0]:
             sim.apply_contact(forces, points)

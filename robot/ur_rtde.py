@@ -123,6 +123,9 @@ _RUNTIME_NAMES = {0: "STOPPING", 1: "STOPPED", 2: "PLAYING", 3: "PAUSING", 4: "P
 _PROGRAM_START_TIMEOUT_S = 2.0
 #: How often a read waiting for a fresh package looks for it [s].
 _POLL_S = 5e-5
+#: How long a refused servoJ waits for the receive stream to show why [s] (the episode is
+#: ending either way; a stop reads better than a bare refusal).
+_REFUSAL_DIAGNOSIS_S = 0.25
 #: How far the loop's time moves on when a read repeats the controller's last package [s].
 _REPEAT_STEP_S = 1e-6
 #: How long stopping the servo and the script may take in :meth:`UrRtdeBackend.close` [s].
@@ -418,9 +421,16 @@ class UrRtdeBackend(BackendContext):
                 f"servoJ to the UR5e at {self.config.robot_ip} failed: {exc}"
             ) from exc
         if ok is False:
-            stopped = self._controller_stop(require_program=True)
-            if stopped is not None:
-                raise stopped
+            # The refusal comes through the control interface; the stop that caused it
+            # reaches the receive interface's stream a few packages later.
+            deadline = time.monotonic() + _REFUSAL_DIAGNOSIS_S
+            while True:
+                stopped = self._controller_stop(require_program=True)
+                if stopped is not None:
+                    raise stopped
+                if time.monotonic() > deadline:
+                    break
+                time.sleep(_POLL_S)
             raise BackendError(f"servoJ was refused by the UR5e at {self.config.robot_ip}")
         self._last_target = q
 

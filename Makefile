@@ -1,7 +1,7 @@
 # The two commands (README): `make demo` runs the simulated handover, `make test` the tests.
 # Both create the virtual environment .venv inside the repository on first use and install
-# the project into it (editable) with the dev and view extras, with torch pinned to the CPU
-# build (torch==2.13.0). The viewer's browser test needs Chromium: `make test` installs
+# the project into it (editable) with the dev, view and real (ur-rtde) extras, with torch
+# pinned to the CPU build (torch==2.13.0), without a pip cache (disk). The viewer's browser test needs Chromium: `make test` installs
 # Debian's chromium package when it is missing and it runs as root with apt (CI does);
 # elsewhere that test is skipped and says so.
 PYTHON ?= python3
@@ -13,8 +13,8 @@ STAMP := $(VENV)/.installed
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev,view,real]'
+	$(BIN)/pip install --quiet --no-cache-dir --upgrade pip
+	$(BIN)/pip install --quiet --no-cache-dir -e '.[dev,view,real]'
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -29,6 +29,7 @@ chromium:
 		echo "installing Debian's chromium for the viewer's browser test"; \
 		apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
 			apt-get install -y -qq --no-install-recommends chromium >/dev/null \
+		&& apt-get clean \
 		|| echo "chromium could not be installed: the browser test will be skipped"; \
 	else echo "no chromium (apt-get install chromium): the browser test will be skipped"; fi
 

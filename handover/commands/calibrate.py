@@ -68,13 +68,13 @@ def run(args: argparse.Namespace) -> int:
     _check_args(args)
     import numpy as np
 
-    from handover.config import SIM_CONFIGS, load_dataclass
+    from handover.world.sim_params import load_sim_params
     from robot.backend import GripperState
     from robot.compensation import JointAccelerationEstimator, WristCompensator
     from robot.identification import calibrate_payload, move_to
     from robot.model import InertialParams, UR5eModel
     from robot.motion import JointTrajectory, MotionLimits
-    from robot.sim import ArmParams, GripperParams, SensorParams, SimParams, SimUR5e
+    from robot.sim import SimUR5e
 
     rng = np.random.default_rng(args.seed)
     object_rng, sim_rng = rng.spawn(2)
@@ -88,11 +88,7 @@ def run(args: argparse.Namespace) -> int:
         (inertia, inertia, inertia, 0.0, 0.0, 0.0),
     )
     home = np.array(HOME_RAD)
-    params = SimParams(
-        arm=load_dataclass(ArmParams, SIM_CONFIGS / "robot.toml", "arm"),
-        sensor=load_dataclass(SensorParams, SIM_CONFIGS / "sensor.toml", "sensor"),
-        gripper=load_dataclass(GripperParams, SIM_CONFIGS / "robot.toml", "gripper"),
-    )
+    params = load_sim_params()
     sim = SimUR5e(params, payload, sim_rng, home)
     sim.set_gripper(True)
     while sim.read().gripper is not GripperState.CLOSED:

@@ -5,7 +5,9 @@ people and objects: when the person reaches in and how long they hesitate, what 
 first (tap, touch, slip), how hard they grip, whether they let go and grab again, whether they
 take the weight, pull, or both (share, rise time, pull force and direction), whether they
 leave without taking it, whether someone bumps the arm in transport; the payload's mass and
-centre of mass; the wrist sensor's noise and drift.
+centre of mass; the wrist sensor's noise and drift; and, passed on to every sampled scenario,
+the simulated arm's error model (``[sensor] errors`` and its ranges, which each episode's
+simulator draws within).
 
 :func:`sample_mapping` draws person ``index`` of ``seed`` as the plain TOML mapping of a
 scenario file (:mod:`handover.world.scenario`); :func:`sample_scenario` validates it into a
@@ -25,7 +27,7 @@ from typing import Any, Literal
 import numpy as np
 
 from handover.config import SIM_CONFIGS, FieldError, from_mapping, load_dataclass, to_toml_value
-from handover.world.scenario import Scenario, check_timeline
+from handover.world.scenario import ErrorOverrides, Scenario, check_timeline
 
 #: The shipped population.
 DEFAULT_POPULATION = SIM_CONFIGS / "takers.toml"
@@ -130,13 +132,17 @@ class PayloadDist:
 
 
 @dataclass(frozen=True)
-class SensorDist:
-    """The wrist sensor: white noise and bias drift (overrides of sensor.toml)."""
+class SensorDist(ErrorOverrides):
+    """The wrist sensor: white noise and bias drift drawn per taker, and the simulated arm's
+    error model (:class:`~handover.world.scenario.ErrorOverrides`: ``errors`` and any of its
+    ranges, the same for every taker; each episode's simulator draws within them). All of
+    them overrides of sensor.toml; an error field left out follows sensor.toml."""
 
     noise_std_n: Dist = Dist(0.05, 0.3)
     drift_rate_n_per_sqrt_s: Dist = Dist(0.0, 0.03)
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         _within(self, "noise_std_n", 0.0, 5.0, "N")
         _within(self, "drift_rate_n_per_sqrt_s", 0.0, 1.0, "N/sqrt(s)")
 
@@ -333,6 +339,7 @@ def sample_mapping(population: Population, index: int, seed: int) -> dict[str, A
     sensor = {
         "noise_std_n": pop.sensor.noise_std_n.draw(rng),
         "drift_rate_n_per_sqrt_s": pop.sensor.drift_rate_n_per_sqrt_s.draw(rng),
+        **pop.sensor.given(),  # the error model's mode and ranges: no draw here
     }
     actions: list[dict[str, Any]] = []
     n_bumps = 0

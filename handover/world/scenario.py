@@ -11,10 +11,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from handover.config import SIM_CONFIGS, FieldError, from_mapping, load_toml
 from handover.errors import ConfigError
+from robot.sim.errors import ErrorRanges
+from robot.sim.params import ErrorsMode, SensorParams
 
 Phase = Literal["present", "transport"]
 ActionGesture = Literal[
@@ -81,13 +83,67 @@ class HandoverSpec:
 
 
 @dataclass(frozen=True)
-class SensorOverrides:
-    """Optional overrides of the simulated sensor model (sim_configs/sensor.toml)."""
+class ErrorOverrides:
+    """Optional overrides of the simulated arm's error model (``sim_configs/sensor.toml``):
+    ``errors`` ("realistic" | "ideal") and any range of :class:`robot.sim.errors.ErrorRanges`
+    (same names, same units; a range is ``[low, high]``). None: sensor.toml's."""
+
+    errors: ErrorsMode | None = None
+    tool_mass_error: float | None = None  # [1] +- share of the nominal gripper mass
+    tool_com_error_m: float | None = None  # [m] +- per axis of its centre of mass
+    tool_inertia_error: float | None = None  # [1] +- share of its inertia
+    object_size_m: tuple[float, float] | None = None  # [m] the object's box sides
+    mounting_deg: tuple[float, float] | None = None  # [deg] sensor frame rotation
+    lowpass_hz: tuple[float, float] | None = None  # [Hz] sensor low-pass cut-off
+    latency_s: tuple[float, float] | None = None  # [s] sensor latency
+    cable_peak_n: tuple[float, float] | None = None  # [N] cable force peak per axis
+    cable_peak_nm: tuple[float, float] | None = None  # [Nm] cable torque peak per axis
+    vibration_hz: tuple[float, float] | None = None  # [Hz] structural lines
+    vibration_n_per_m_s2: tuple[float, float] | None = None  # [N per m/s^2] their amplitude
+    ringing_hz: tuple[float, float] | None = None  # [Hz] the arm's mode below the sensor
+    ringing_damping: tuple[float, float] | None = None  # [1] its damping ratio
+    ringing_gain: tuple[float, float] | None = None  # [N per N] ring per sudden change
+    swing_hz: tuple[float, float] | None = None  # [Hz] the hanging cable loop's pendulum
+    swing_damping: tuple[float, float] | None = None  # [1] its damping ratio
+    swing_kg: tuple[float, float] | None = None  # [kg] its swinging mass
+
+    def __post_init__(self) -> None:
+        # Each given range is checked as sensor.toml's would be (ParameterError names it).
+        ErrorRanges(**self.given_ranges())
+
+    def given_ranges(self) -> dict[str, Any]:
+        """The ranges set here (name -> value), the ones that replace sensor.toml's."""
+        return {
+            name: getattr(self, name)
+            for name in ErrorRanges.field_names()
+            if getattr(self, name) is not None
+        }
+
+    def given(self) -> dict[str, Any]:
+        """Every error-model field set here, as plain TOML values (a scenario's ``[sensor]``)."""
+        out: dict[str, Any] = {} if self.errors is None else {"errors": self.errors}
+        for name, value in self.given_ranges().items():
+            out[name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    def apply(self, sensor: SensorParams, ranges: ErrorRanges) -> tuple[SensorParams, ErrorRanges]:
+        """``sensor`` and ``ranges`` with these overrides in place."""
+        if self.errors is not None:
+            sensor = replace(sensor, errors=self.errors)
+        given = self.given_ranges()
+        return sensor, (replace(ranges, **given) if given else ranges)
+
+
+@dataclass(frozen=True)
+class SensorOverrides(ErrorOverrides):
+    """Optional overrides of the simulated sensor model (sim_configs/sensor.toml): its noise,
+    its drift, and the error model's mode and ranges (:class:`ErrorOverrides`)."""
 
     noise_std_n: float | None = None  # white noise std per force axis [N]
     drift_rate_n_per_sqrt_s: float | None = None  # random-walk scale [N/sqrt(s)]
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.noise_std_n is not None and not 0.0 <= self.noise_std_n <= 5.0:
             raise FieldError("noise_std_n", self.noise_std_n, "expected 0-5 N")
         if (

@@ -11,6 +11,15 @@ and judges an episode by reading ``truth``.
 The sensor reports the wrench the flange applies, through the sensor, to everything
 mounted after it (gripper + attached object): the wrench needed to move those bodies along
 the arm's *actual* motion against gravity, minus the external contact wrench on them.
+
+With ``params.sensor.errors == "realistic"`` (the default) the simulator's truth is not the
+controller's model: an error model (:mod:`robot.sim.errors`) drawn per episode from a child
+of the generator makes the true tool and object differ from the nominal ones handed in, adds
+the cable's pose-dependent wrench, the structure's vibration and the arm's ringing, and
+passes the wrench through the sensor's rotated mounting, low-pass and latency before the
+sensor's bias, drift and noise. ``"ideal"`` leaves all of that out: the readings are then
+those of the model with bias, drift and noise only, bit for bit (the error model's generator
+is spawned after the sensor's and the gripper's, so theirs are the same in both modes).
 """
 
 from __future__ import annotations
@@ -24,8 +33,9 @@ import pinocchio as pin
 
 from robot.backend import BackendContext, GripperState, RobotState
 from robot.errors import BackendError, ParameterError
-from robot.model import ROBOTIQ_2F85, InertialParams, UR5eModel
+from robot.model import GRAVITY_M_S2, ROBOTIQ_2F85, InertialParams, UR5eModel
 from robot.sim.arm import ArmDynamics
+from robot.sim.errors import SensorErrorModel
 from robot.sim.gripper import Gripper
 from robot.sim.params import SimParams
 from robot.sim.sensor import WristSensor
@@ -40,11 +50,14 @@ class SimTruth:
     payload: InertialParams  # the object's true inertial parameters (flange frame)
     tool: InertialParams  # the gripper's true inertial parameters (flange frame)
     sensor: WristSensor = field(repr=False)  # holds the true bias and drift
+    errors: SensorErrorModel | None = field(default=None, repr=False)  # None: "ideal"
     object_between_fingers: bool = True  # the object sits in the gripper (held or not)
     object_attached: bool = False  # the closed fingers hold it: it loads the sensor
     person_holding: bool = False  # a person has hold of the object
     object_taken: bool = False  # released while the person held it: handed over
     object_dropped: bool = False  # released while nobody held it: it fell
+    #: The rigid-body wrench through the sensor (true bodies, true motion, contact), in the
+    #: model's sensor frame, before the error model's additions and the sensor's errors.
     wrench_true_sensor: np.ndarray = field(default_factory=lambda: np.zeros(6))
     contact_wrench_sensor: np.ndarray = field(default_factory=lambda: np.zeros(6))
     t_s: float = 0.0  # sim time of the last sample [s]
@@ -94,6 +107,13 @@ class SimUR5e(BackendContext):
         self.params = params
         self.period_s = params.arm.period_s
         sensor_rng, gripper_rng = rng.spawn(2)
+        #: The error model (ground truth), or None with ``errors = "ideal"``.
+        self._errors: SensorErrorModel | None = None
+        if params.sensor.errors == "realistic":
+            (errors_rng,) = rng.spawn(1)  # after the two above: theirs stay the same
+            self._errors = SensorErrorModel.draw(params.error_ranges, errors_rng, self.period_s)
+            tool = self._errors.tool.apply(tool)
+            payload = self._errors.object_shape.apply(payload)
         self.model = UR5eModel(tool=tool, tcp_offset_m=tcp_offset_m)
         self._models = {False: self.model.model, True: self.model.with_load(payload).model}
         flange = self.model.model.frames[self.model.flange_frame_id].placement
@@ -116,6 +136,18 @@ class SimUR5e(BackendContext):
         # ``data.f[6]`` is a reference into rnea's joint wrenches, not a copy: kept, it reads
         # each new sample without an indexing call per cycle (speed).
         self._sensor_forces = {k: d.f[6] for k, d in self._sensor_data.items()}
+        # The same for the flange's acceleration (rnea's, gravity included, flange frame) and
+        # pose (forward kinematics'), which the error model's vibration needs.
+        self._sensor_accels = {k: d.a_gf[6] for k, d in self._sensor_data.items()}
+        self._sensor_poses = {k: d.oMi[6] for k, d in self._sensor_data.items()}
+        self._accel_ddq: np.ndarray | None = None  # the ddq the last flange motion was for
+        self._flange: tuple[tuple[float, float, float], list] = ((0.0, 0.0, 0.0), [])
+        self._contact_force: list[float] = [0.0, 0.0, 0.0]  # true contact force, sensor frame
+        self._settled: np.ndarray | None = None  # the error model's fixed-point output
+        #: Holding still without contact, once the error model has settled on a fixed point
+        #: its output is reused instead of recomputed (speed; a test checks it changes
+        #: nothing).
+        self.skip_settled_errors = True
         self._sensor_now = (
             self._sensor_models[False],
             self._sensor_data[False],
@@ -124,7 +156,7 @@ class SimUR5e(BackendContext):
         self._arm = ArmDynamics(self.model, params.arm, q0_rad)
         self._sensor = WristSensor(params.sensor, sensor_rng, self.period_s)
         self._gripper = Gripper(params.gripper, gripper_rng)
-        self.truth = SimTruth(payload=payload, tool=tool, sensor=self._sensor)
+        self.truth = SimTruth(payload=payload, tool=tool, sensor=self._sensor, errors=self._errors)
         self._contact = {"object": np.zeros(6), "gripper": np.zeros(6)}
         self._fext_sensor: pin.StdVec_Force | None = None
         self._fext_sensor_joint6 = pin.Force.Zero()  # a reference into _fext_sensor once made
@@ -246,6 +278,7 @@ class SimUR5e(BackendContext):
 
     def _set_attached(self, attached: bool) -> None:
         self.truth.object_attached = attached
+        self._settled = None
         self._sensor_now = (
             self._sensor_models[attached],
             self._sensor_data[attached],
@@ -266,7 +299,10 @@ class SimUR5e(BackendContext):
         gripper = self._contact["gripper"]
         wrench = gripper + self._contact["object"] if self.truth.object_attached else gripper.copy()
         self.truth.contact_wrench_sensor = wrench
-        if not any(wrench.tolist()):  # np.any costs ~5 us for six values
+        self._settled = None  # the ringing must see the change
+        values = wrench.tolist()
+        self._contact_force = values[:3]
+        if not any(values):  # np.any costs ~5 us for six values
             self._fext_sensor = None
             self._arm.set_external_wrench_joint6(None)
             return
@@ -287,6 +323,7 @@ class SimUR5e(BackendContext):
         model, data, force_joint6 = self._sensor_now
         arm = self._arm
         q, dq, ddq = arm.q_rad, arm.dq_rad_s, arm.ddq_rad_s2
+        still = False
         if self._fext_sensor is not None:
             pin.rnea(model, data, q, dq, ddq, self._fext_sensor)
             self._rnea_inputs = None
@@ -301,9 +338,47 @@ class SimUR5e(BackendContext):
             # The arm hands out the same (read-only) arrays while it holds still at a fixed
             # point: then data.f already holds this wrench (speed; data is only ours).
             self._rnea_inputs = (data, q, dq, ddq)
+        else:
+            still = True
         true_sensor = force_joint6.vector
         self.truth.wrench_true_sensor = true_sensor
-        reading = self._sensor.sample(true_sensor, self._t_s)
+        errors = self._errors
+        if errors is not None:
+            if still and self._settled is not None and self.skip_settled_errors:
+                # The same state as last sample, no contact, and the error model settled on
+                # a fixed point there: it gives the same output again (speed).
+                sensed = self._settled
+            else:
+                accel, rotation = self._flange_motion(ddq)
+                sensed = errors.sense(
+                    true_sensor, q, accel, rotation, self._contact_force, self._t_s
+                )
+                self._settled = sensed if still and errors.settled else None
+            reading = self._sensor.sample(sensed, self._t_s)
+        else:
+            reading = self._sensor.sample(true_sensor, self._t_s)
         self.truth.t_s = self._t_s
         reading.setflags(write=False)
         return reading
+
+    def _flange_motion(self, ddq: np.ndarray) -> tuple[tuple[float, float, float], list]:
+        """The flange's linear acceleration [m/s^2] (gravity excluded, base frame) and its
+        orientation in the base frame (rows) after this sample's rnea; the last ones again
+        while the arm hands out the same ``ddq``."""
+        if ddq is self._accel_ddq:
+            return self._flange
+        model, data, _ = self._sensor_now
+        attached = self.truth.object_attached
+        pin.forwardKinematics(model, data, self._arm.q_rad)  # rnea leaves the poses alone
+        rows = self._sensor_poses[attached].rotation.tolist()
+        lx, ly, lz = self._sensor_accels[attached].linear.tolist()
+        # rnea's acceleration includes "minus gravity": a_gf = R^T (a - g), g = (0, 0, -9.81),
+        # so a = R a_gf + g.
+        r0, r1, r2 = rows
+        accel = (
+            r0[0] * lx + r0[1] * ly + r0[2] * lz,
+            r1[0] * lx + r1[1] * ly + r1[2] * lz,
+            r2[0] * lx + r2[1] * ly + r2[2] * lz - GRAVITY_M_S2,
+        )
+        self._accel_ddq, self._flange = ddq, (accel, rows)
+        return self._flange

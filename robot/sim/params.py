@@ -2,7 +2,8 @@
 
 Frozen dataclasses validated in ``__post_init__`` (raising :class:`robot.errors.ParameterError`);
 the application loads them from ``sim_configs/robot.toml`` (``[arm]``, ``[gripper]``) and
-``sim_configs/sensor.toml`` (``[sensor]``). No seed lives here: randomness comes from the
+``sim_configs/sensor.toml`` (``[sensor]``: :class:`SensorParams` and the error model's
+:class:`~robot.sim.errors.ErrorRanges`). No seed lives here: randomness comes from the
 ``numpy.random.Generator`` handed to :class:`robot.sim.SimUR5e`.
 """
 
@@ -10,8 +11,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from typing import Literal, get_args
 
 from robot.errors import ParameterError
+from robot.sim.errors.ranges import ErrorRanges
+
+ErrorsMode = Literal["realistic", "ideal"]
+#: ``realistic``: the error model's parts drawn per episode; ``ideal``: bias, drift and noise
+#: only, on the nominal tool and object.
+ERRORS_MODES: tuple[str, ...] = get_args(ErrorsMode)
 
 
 def _check(obj: object, name: str, low: float, high: float, *, low_open: bool = False) -> None:
@@ -52,8 +60,16 @@ class ArmParams:
 
 @dataclass(frozen=True, kw_only=True)
 class SensorParams:
-    """Errors of the wrist force-torque sensor (the UR's built-in one at the flange)."""
+    """Errors of the wrist force-torque sensor (the UR's built-in one at the flange).
 
+    ``errors``: ``"realistic"`` (the default) adds the error model of :mod:`robot.sim.errors`
+    (the tool and object differ from their nominal figures, the sensor is mounted rotated,
+    filters and lags, the cable pulls, the structure vibrates and rings), each part drawn per
+    episode within :class:`~robot.sim.errors.ErrorRanges`; ``"ideal"`` is the rigid-body
+    wrench of the nominal bodies plus the bias, drift and noise below, nothing else.
+    """
+
+    errors: ErrorsMode = "realistic"
     bias_std_n: float = 2.0  # [N] per force axis, drawn once per episode
     bias_std_nm: float = 0.1  # [Nm] per torque axis, drawn once per episode
     drift_n_per_sqrt_s: float = 0.01  # [N/sqrt(s)] random-walk intensity, force axes
@@ -64,6 +80,8 @@ class SensorParams:
     torque_limit_nm: float = 10.0  # [Nm] saturation, each torque axis
 
     def __post_init__(self) -> None:
+        if self.errors not in ERRORS_MODES:
+            raise ParameterError("errors", self.errors, f"expected one of {ERRORS_MODES}")
         _check(self, "bias_std_n", 0.0, 20.0)
         _check(self, "bias_std_nm", 0.0, 2.0)
         _check(self, "drift_n_per_sqrt_s", 0.0, 5.0)
@@ -92,13 +110,18 @@ class GripperParams:
 
 @dataclass(frozen=True, kw_only=True)
 class SimParams:
-    """Everything the simulated UR5e needs besides the payload, the rng and q0."""
+    """Everything the simulated UR5e needs besides the payload, the rng and q0.
+
+    ``error_ranges`` is used only with ``sensor.errors == "realistic"``.
+    """
 
     arm: ArmParams = field(default_factory=ArmParams)
     sensor: SensorParams = field(default_factory=SensorParams)
     gripper: GripperParams = field(default_factory=GripperParams)
+    error_ranges: ErrorRanges = field(default_factory=ErrorRanges)
 
     def __post_init__(self) -> None:
-        for f, cls in zip(fields(self), (ArmParams, SensorParams, GripperParams), strict=True):
+        classes = (ArmParams, SensorParams, GripperParams, ErrorRanges)
+        for f, cls in zip(fields(self), classes, strict=True):
             if not isinstance(getattr(self, f.name), cls):
                 raise ParameterError(f.name, getattr(self, f.name), f"must be a {cls.__name__}")

@@ -23,14 +23,17 @@ def test_calibrate_json_recovers_the_simulated_load_and_writes_toml(
     captured = capsys.readouterr()
     result = json.loads(captured.out)  # exactly one JSON object on stdout
     assert "pose 6/6" in captured.err  # progress goes to stderr
-    assert result["true_mass_kg"] == pytest.approx(0.9 + 1.2)
-    assert abs(result["mass_kg"] - result["true_mass_kg"]) < 0.012
+    # The simulated gripper is not the nominal 0.9 kg (the error model: +-5 %).
+    assert abs(result["true_mass_kg"] - (0.9 + 1.2)) <= 0.05 * 0.9 + 1e-9
+    # The cable's pose-dependent pull and the sensor's mounting are not in the static model:
+    # they cost the fit about a percent of the mass and a few millimetres.
+    assert abs(result["mass_kg"] - result["true_mass_kg"]) < 0.04
     assert len(result["com_m"]) == 3 and len(result["bias"]) == 6
     pairs = zip(result["com_m"], result["true_com_m"], strict=True)
     com_error = sum((a - b) ** 2 for a, b in pairs) ** 0.5
-    assert com_error < 0.003
-    # Without contact the compensated force is the sensor's noise: 3 axes of 0.15 N.
-    assert result["residual_rms_n"] < 0.35
+    assert com_error < 0.006
+    # Without contact the compensated force is the noise (3 axes of 0.15 N) and those errors.
+    assert result["residual_rms_n"] < 0.6
     written = tomllib.loads(out.read_text())["payload"]
     assert written["mass_kg"] == pytest.approx(result["mass_kg"])
     assert written["bias"] == pytest.approx(result["bias"])

@@ -13,6 +13,7 @@ from robot.sim import SimParams
 
 QUIET_SENSOR = """
 [sensor]
+errors = "ideal"
 bias_std_n = 0.0
 bias_std_nm = 0.0
 drift_n_per_sqrt_s = 0.0
@@ -29,10 +30,12 @@ def _run_json(capsys: pytest.CaptureFixture[str], *extra: str) -> dict:
     return json.loads(out)
 
 
-def test_json_reports_noise_and_static_error_of_the_default_sensor(
-    capsys: pytest.CaptureFixture[str],
+def test_json_reports_noise_and_static_error_of_the_ideal_sensor(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    result = _run_json(capsys, "--seed", "2")
+    sensor = tmp_path / "sensor.toml"
+    sensor.write_text('[sensor]\nerrors = "ideal"\n')  # bias, drift and noise only
+    result = _run_json(capsys, "--seed", "2", "--sensor-config", str(sensor))
     assert result["rtf"] > 0.0 and result["rtf_cpu"] > 0.0
     assert len(result["noise_std_n"]) == 3 and len(result["static_force_error_n"]) == 3
     for std in result["noise_std_n"]:

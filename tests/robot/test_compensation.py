@@ -16,15 +16,18 @@ from robot.errors import ParameterError
 from robot.identification import PayloadEstimate, calibrate_payload, calibration_poses, move_to
 from robot.model import GRAVITY_M_S2, ROBOTIQ_2F85, InertialParams, UR5eModel
 from robot.motion import JointTrajectory, MotionLimits
-from robot.sim import SimParams, SimUR5e
+from robot.sim import SensorParams, SimParams, SimUR5e
 
 OBJECT = InertialParams(1.5, (-0.01, 0.015, 0.15), (1e-3, 1e-3, 6e-4, 0.0, 0.0, 0.0))
 Q_HOME = np.array([0.0, -1.9, 1.9, -1.57, -1.57, 0.0])
 FAST = MotionLimits(1.0, 2.0, 10.0)
+#: The compensator's arithmetic is checked against the simulator's rigid-body wrench: bias,
+#: drift and noise only, no error model (tests/robot/test_sim_sensor_errors.py has those).
+IDEAL = SimParams(sensor=SensorParams(errors="ideal"))
 
 
 def _grasping_sim(seed: int, params: SimParams | None = None) -> SimUR5e:
-    sim = SimUR5e(params or SimParams(), OBJECT, np.random.default_rng(seed), Q_HOME)
+    sim = SimUR5e(params or IDEAL, OBJECT, np.random.default_rng(seed), Q_HOME)
     sim.set_gripper(True)
     while sim.read().gripper is not GripperState.CLOSED:
         sim.command_joints(Q_HOME)

@@ -13,8 +13,9 @@ from robot.sim import ArmParams, SensorParams, SimParams, SimUR5e
 
 Q_HOME = np.array([0.0, -1.9, 1.9, -1.57, -1.57, 0.0])
 ONE_KG = InertialParams(1.0, (0.0, 0.01, 0.08), (1e-3, 1e-3, 1e-3, 0.0, 0.0, 0.0))
-QUIET = SimParams(
+QUIET = SimParams(  # the rigid-body physics alone: no error model, no sensor errors
     sensor=SensorParams(
+        errors="ideal",
         bias_std_n=0.0,
         bias_std_nm=0.0,
         drift_n_per_sqrt_s=0.0,

@@ -15,7 +15,10 @@ from robot.sim import FAULT_KINDS, SensorParams, SimParams, SimUR5e
 Q_HOME = np.array([0.0, -1.9, 1.9, -1.57, -1.57, 0.0])
 Q_TILTED = np.array([0.4, -1.5, 1.2, -0.4, -1.0, 0.7])
 ONE_KG = InertialParams(1.0, (0.01, -0.02, 0.07), (1e-3, 1e-3, 1e-3, 0.0, 0.0, 0.0))
+#: Bias, drift and noise only, on the nominal bodies (the tests here check those).
+IDEAL = SimParams(sensor=SensorParams(errors="ideal"))
 QUIET = SensorParams(
+    errors="ideal",
     bias_std_n=0.0,
     bias_std_nm=0.0,
     drift_n_per_sqrt_s=0.0,
@@ -26,7 +29,7 @@ QUIET = SensorParams(
 
 
 def _holding(seed: int, q0: np.ndarray = Q_HOME, params: SimParams | None = None) -> SimUR5e:
-    sim = SimUR5e(params or SimParams(), ONE_KG, np.random.default_rng(seed), q0)
+    sim = SimUR5e(params or IDEAL, ONE_KG, np.random.default_rng(seed), q0)
     sim.set_gripper(True)
     for _ in range(200):  # > the longest gripper delay (0.3 s)
         sim.sync()
@@ -71,7 +74,7 @@ def test_noise_and_bias_have_the_configured_size() -> None:
 
 
 def test_noise_std_can_be_overridden() -> None:
-    params = SimParams(sensor=dataclasses.replace(SensorParams(), noise_std_n=0.6))
+    params = SimParams(sensor=dataclasses.replace(IDEAL.sensor, noise_std_n=0.6))
     readings = _readings(_holding(5, params=params), 1500)
     assert np.allclose(readings.std(axis=0)[:3], 0.6, rtol=0.15)
 
@@ -103,7 +106,7 @@ def test_same_seed_same_samples_other_seed_other_samples() -> None:
 
 
 def test_drift_is_a_slow_random_walk() -> None:
-    params = SimParams(sensor=dataclasses.replace(SensorParams(), drift_n_per_sqrt_s=0.5))
+    params = SimParams(sensor=dataclasses.replace(IDEAL.sensor, drift_n_per_sqrt_s=0.5))
     sim = _holding(13, params=params)
     start = sim.truth.bias_sensor.copy()
     _readings(sim, 2500)  # 5 s

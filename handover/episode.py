@@ -44,6 +44,7 @@ from handover.world.scenario import FaultSpec, Scenario
 from handover.world.sim_params import load_sim_params
 from perception.detector import GestureDetector
 from robot.backend import Backend
+from robot.compensation import CompensationSettings
 from robot.model import ROBOTIQ_2F85, InertialParams, UR5eModel
 from robot.motion import MotionLimits, solve_ik
 from robot.sim.backend import SimUR5e
@@ -228,6 +229,12 @@ def _drive(
         backend.sync()
         clock.wait()
     loop.compensator.rezero()
+    if loop.maps_route:  # learned at start-up, nothing held
+        for record in loop.map_route():
+            if recorder is not None:
+                recorder.write(record)
+            backend.sync()
+            clock.wait()
     # It saw the un-zeroed bias: start it on the zeroed signal, from zero contact.
     loop.detector.reset(baseline_n=NO_CONTACT_N)
     tail = -1
@@ -332,6 +339,7 @@ def build_loop(
     rotation: np.ndarray,
     tool: InertialParams = ROBOTIQ_2F85,
     home_position_m: tuple[float, float, float] = HOME_POSITION_M,
+    compensation: CompensationSettings | None = None,
 ) -> HandoverLoop:
     """The controller stack (controller, shipped detector, Ruckig limits) on ``backend``.
 
@@ -353,7 +361,15 @@ def build_loop(
         config.speeds.max_jerk_rad_s3,
     )
     return HandoverLoop(
-        backend, model, controller, GestureDetector.default(), tool, rotation, limits
+        backend,
+        model,
+        controller,
+        GestureDetector.default(),
+        tool,
+        rotation,
+        limits,
+        compensation=compensation,
+        route_m=(home_position_m, handover_position_m),
     )
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import gc
 import math
 import time
+from collections import deque
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -30,11 +31,17 @@ from handover.record.cycle import CycleRecord
 from perception.detector import GestureDetector
 from perception.gestures import LABELS, GestureEvent
 from robot.backend import Backend, GripperState, RobotState
-from robot.compensation import JointAccelerationEstimator, WristCompensator
+from robot.compensation import (
+    CompensationSettings,
+    JointAccelerationEstimator,
+    WristCompensator,
+    mounting_tilt,
+)
 from robot.errors import RobotError
 from robot.identification import HeldMassEstimator
 from robot.model import InertialParams, UR5eModel
 from robot.motion import JointTrajectory, MotionLimits, solve_ik
+from robot.route_map import RouteMapLearner
 
 #: Time constant of the held-mass estimate [s]. The gate reads it every cycle, so its lag is
 #: release latency: 10 ms lags a take about 10 ms less than the 20 ms before session 13, and
@@ -43,6 +50,8 @@ from robot.motion import JointTrajectory, MotionLimits, solve_ik
 HELD_MASS_TAU_S = 0.01
 #: The compensated contact force at rest once the bias and the load are modelled [N].
 NO_CONTACT_N = (0.0, 0.0, 0.0)
+#: Cycles of the grasp's last readings the mounting tilt is learned from (0.1 s at 500 Hz).
+GRASP_RECENT_CYCLES = 50
 _IDENTITY3 = np.eye(3)
 _IDENTITY3.setflags(write=False)
 #: Controller states without bias drift tracking: a person is expected to touch the object,
@@ -126,7 +135,10 @@ class HandoverLoop:
 
     ``tool``: the gripper's identified inertial parameters (from ``handover calibrate`` on a
     real arm). ``orientation_base``: the flange orientation (3x3, base frame) used for every
-    motion goal; ``limits``: joint speed limits near people.
+    motion goal; ``limits``: joint speed limits near people. ``compensation``: the wrist
+    compensation's settings (what it learns about the arm); ``route_m``: the flange
+    positions (base frame) of the route's two ends, home and the handover pose, for the
+    start-up route map (:meth:`map_route`, with ``compensation.route_map``).
     """
 
     def __init__(
@@ -139,6 +151,8 @@ class HandoverLoop:
         orientation_base: np.ndarray,
         limits: MotionLimits,
         tcp_offset_m: float = 0.15,
+        compensation: CompensationSettings | None = None,
+        route_m: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None,
     ) -> None:
         self.backend = backend
         self.model = model
@@ -148,7 +162,12 @@ class HandoverLoop:
         self._rotation_goal = np.asarray(orientation_base, float)
         state = backend.read()
         # Bias: zero until :meth:`observe` cycles at start-up let the caller re-zero at rest.
-        self.compensator = WristCompensator(model, np.zeros(6), tool)
+        self.compensator = WristCompensator(model, np.zeros(6), tool, compensation)
+        self.route_m = route_m
+        #: The start-up runs :meth:`map_route` (the compensation's ``route_map`` setting).
+        self.maps_route = self.compensator.settings.route_map and route_m is not None
+        #: The grasp teaches the compensator the sensor's tilt (``mounting_tilt``).
+        self.learns_mounting = self.compensator.settings.mounting_tilt
         self.held = HeldMassEstimator(
             tool.mass_kg, gripper_mass_kg=tool.mass_kg, time_constant_s=HELD_MASS_TAU_S
         )
@@ -178,6 +197,9 @@ class HandoverLoop:
         self._observed = False  # observe() has run (the zeroing note is logged once)
         # Mean compensated wrench over the last grasp settle (gripper-only model), for the COM.
         self._grasp_mean = np.zeros(6)
+        #: The last 0.1 s of that wrench's force (the object held by then), for the weight's
+        #: direction and noise (the mounting tilt).
+        self._grasp_recent: deque[np.ndarray] = deque(maxlen=GRASP_RECENT_CYCLES)
         self._grasp_n = 0
         self.grasp: GraspEstimate | None = None
         self.last_outputs: ControllerOutputs | None = None
@@ -308,9 +330,8 @@ class HandoverLoop:
         if outputs.load_changed == "with_object":
             mass = outputs.expected_mass_kg or 0.0
             gravity_sensor = rotation.T @ self._gravity_base
-            self.grasp = grasped_object_from_residual(
-                self._grasp_mean, gravity_sensor, mass, self._com_prior
-            )
+            mean = self._learn_mounting(gravity_sensor, q_rad)
+            self.grasp = grasped_object_from_residual(mean, gravity_sensor, mass, self._com_prior)
             load = self.tool.combined(object_inertia(mass, self.grasp.com_m))
             self.compensator.set_load(load)
             self.held.set_load_mass(load.mass_kg)
@@ -360,9 +381,72 @@ class HandoverLoop:
         if self._state == "acquire" and self._gripper_cmd:
             self._grasp_n = min(self._grasp_n + 1, 100)
             self._grasp_mean += (contact_sensor - self._grasp_mean) / self._grasp_n
+            self._grasp_recent.append(contact_sensor[:3])
         elif self._grasp_n:
             self._grasp_mean[:] = 0.0
+            self._grasp_recent.clear()
             self._grasp_n = 0
+
+    def _learn_mounting(self, gravity_sensor: np.ndarray, q_rad: np.ndarray) -> np.ndarray:
+        """With ``mounting_tilt`` on, the sensor's tilt from the grasped object's weight (the
+        grasp's mean "contact"): the compensator models it from now on. Returns the grasp's
+        mean wrench in the model's axes (for the centre of mass)."""
+        mean = self._grasp_mean
+        recent = self._grasp_recent
+        if not self.learns_mounting or len(recent) < 2:
+            return mean
+        forces = np.asarray(recent)
+        std = float(np.sqrt(np.mean(np.var(forces, axis=0, ddof=1))))
+        tilt = mounting_tilt(forces.mean(axis=0), gravity_sensor, std, len(forces))
+        if tilt is None:
+            return mean
+        self.compensator.set_mounting(tilt, q_rad)
+        return np.concatenate((tilt @ mean[:3], tilt @ mean[3:]))
+
+    def map_route(self, settle_s: float = 0.3) -> Iterator[CycleRecord]:
+        """Start-up with nothing held: move along the route (home to the handover pose and
+        back, at the motion limits), learn its map, then hold still ``settle_s`` and re-zero
+        the bias under the new model. Yields each cycle's record after commanding it (the caller
+        syncs, as for :meth:`observe`). Needs ``route_m``."""
+        if self.route_m is None:
+            raise RobotError("map_route needs the route's ends (route_m)")
+        q_home = np.array(self.backend.read().q_rad)
+        target = pin.SE3(self._rotation_goal, np.asarray(self.route_m[1], float))
+        learner = RouteMapLearner(q_home, solve_ik(self.model, target, q_home))
+        note = ["mapping the route with nothing held"]
+        for goal in (learner.q_to_rad, q_home):
+            self.trajectory.set_target(goal)
+            while not self.trajectory.done:
+                yield self._route_cycle(learner, note)
+                note = []
+        self.compensator.set_route_map(learner.fit(self.compensator.bias))
+        for _ in range(int(round(settle_s / self.backend.period_s))):
+            yield self._route_cycle(None, [])
+        self.compensator.rezero()
+
+    def _route_cycle(self, learner: RouteMapLearner | None, notes: list[str]) -> CycleRecord:
+        """One cycle of :meth:`map_route`: compensate, feed the learner, step the motion."""
+        state = self.backend.read()
+        raw = np.asarray(state.wrench_sensor)
+        ddq = self.accel.update(state.dq_rad_s)
+        contact_sensor = np.full(6, np.nan)
+        force_base = np.full(3, np.nan)
+        if math.isfinite(sum(raw.tolist())):
+            contact = self.compensator.update(state.q_rad, state.dq_rad_s, ddq, raw)
+            contact_sensor, force_base = contact.wrench_sensor, contact.force_base_n
+            if learner is not None:
+                learner.add(state.q_rad, raw, self.compensator.last_load_wrench)
+        self._q_cmd = self.trajectory.step().q_rad
+        self.backend.command_joints(self._q_cmd)
+        return self._record(
+            state,
+            raw,
+            contact_sensor,
+            force_base,
+            gripper_cmd_closed=False,
+            compute_us=0.0,
+            notes=notes,
+        )
 
     def observe(self) -> CycleRecord:
         """A cycle without the controller (sensor zeroing at start-up): compensate, feed the

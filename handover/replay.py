@@ -193,6 +193,7 @@ def replay_episode(
         loop.compensator = RecordedContact(  # type: ignore[assignment]
             log, backend, [(np.array(p.rotation), np.array(p.translation)) for p in poses]
         )
+        loop.learns_mounting = False  # the recorded contact has what the episode learned
     tracker = EpisodeTracker()
     world = _RecordedTruth(log)
     duration_s = (backend.cycles - ZERO_CYCLES) * backend.period_s

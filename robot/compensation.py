@@ -18,6 +18,12 @@ exponential tracker (time constant ``drift_time_constant_s``, default 5 s) follo
 but only on cycles the caller flags ``contact_free``; its lag behind a drift of rate r is r * tau
 (0.05 N at 0.01 N/s), its noise a few thousandths of the sensor's white noise.
 
+Learned corrections (each switched by :class:`CompensationSettings`; docs/robot-model.md,
+"What the compensation learns", gives their figures): the sensor's mounting tilt from the
+grasped object's weight (:func:`mounting_tilt`, :meth:`WristCompensator.set_mounting`); the
+route's pose-dependent residual mapped during a start-up run with nothing held
+(:mod:`robot.route_map`, :meth:`WristCompensator.set_route_map`).
+
 Acceleration: the inertial term needs the joint accelerations the arm actually has. The loop
 should use :class:`JointAccelerationEstimator` on the measured joint velocities (backward
 difference, 50 Hz low-pass, about 4.5 ms of lag), not the commanded trajectory's acceleration:
@@ -38,6 +44,7 @@ from scipy import signal
 
 from robot.errors import ParameterError
 from robot.model import InertialParams, UR5eModel
+from robot.route_map import RouteMap
 
 _ZERO6 = np.zeros(6)
 _ZERO6.setflags(write=False)
@@ -51,12 +58,20 @@ class CompensationSettings:
     ``drift_time_constant_s``: time constant of the contact-free bias tracker [s], 0 = off;
     ``rezero_window_s``: length of the window :meth:`WristCompensator.rezero` averages [s];
     ``dt_s``: the control period [s].
+
+    What the controller learns about the arm's errors (docs/robot-model.md):
+    ``mounting_tilt``: at the grasp, the sensor's tilt from the object's weight
+    (:func:`mounting_tilt`); ``route_map``: a start-up run along the route with nothing held
+    maps the pose-dependent residual (:mod:`robot.route_map`; the run adds about 6 s to
+    the start at the shipped speeds).
     """
 
     inertial_term: bool = True
     drift_time_constant_s: float = 5.0
     rezero_window_s: float = 0.2
     dt_s: float = 0.002
+    mounting_tilt: bool = True
+    route_map: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dt_s) and 0.0 < self.dt_s <= 0.1):
@@ -123,6 +138,11 @@ class WristCompensator:
         self._recent: deque[np.ndarray] = deque(maxlen=window)
         tau = self.settings.drift_time_constant_s
         self._drift_gain = 0.0 if tau == 0.0 else self.settings.dt_s / tau
+        #: The model's load wrench [N, Nm] (6,) of the last call, sensor frame, before the
+        #: learned corrections (what a route map is learned against).
+        self.last_load_wrench = np.zeros(6)
+        self._mounting: np.ndarray | None = None  # (6, 6) model axes -> the sensor's axes
+        self._route_map: RouteMap | None = None
 
     @property
     def bias(self) -> np.ndarray:
@@ -139,6 +159,48 @@ class WristCompensator:
         self._load = load
         self._theta = load.to_vector()
         self._recent.clear()  # readings under the old model say nothing about the bias
+
+    @property
+    def mounting(self) -> np.ndarray:
+        """The sensor's axes in the model's sensor frame (3, 3) as learned (identity before)."""
+        return np.eye(3) if self._mounting is None else self._mounting[:3, :3].T.copy()
+
+    @property
+    def route_map(self) -> RouteMap | None:
+        """The route's learned pose-dependent residual, if any."""
+        return self._route_map
+
+    def set_mounting(self, rotation: np.ndarray, q_rad: np.ndarray) -> None:
+        """Take the sensor's axes to be ``rotation`` (3, 3) in the model's sensor frame from
+        now on. The bias absorbs the change of the modelled static wrench at ``q_rad`` (the
+        arm at rest there), so the residual does not jump."""
+        r = np.asarray(rotation, dtype=float)
+        if r.shape != (3, 3) or not np.allclose(r @ r.T, np.eye(3), atol=1e-9):
+            raise ParameterError("rotation", r.shape, "expected a rotation matrix (3, 3)")
+        before = self._corrected(self._static_load(q_rad), q_rad)
+        m = np.zeros((6, 6))
+        m[:3, :3] = m[3:, 3:] = r.T
+        self._mounting = m
+        self._bias = self._bias + before - self._corrected(self._static_load(q_rad), q_rad)
+        self._recent.clear()
+
+    def set_route_map(self, route_map: RouteMap | None) -> None:
+        """Add ``route_map``'s residual to the expected reading from now on (None: none)."""
+        self._route_map = route_map
+        self._recent.clear()
+
+    def _static_load(self, q_rad: np.ndarray) -> np.ndarray:
+        zeros = np.zeros(6)
+        return self.load_wrench_sensor(np.asarray(q_rad, dtype=float), zeros, zeros)[0]
+
+    def _corrected(self, load_wrench: np.ndarray, q_rad: np.ndarray) -> np.ndarray:
+        """The expected reading less the bias: the model's load wrench in the sensor's axes,
+        plus the route's residual."""
+        if self._mounting is not None:
+            load_wrench = self._mounting.dot(load_wrench)
+        if self._route_map is not None:
+            load_wrench = load_wrench + self._route_map.at(q_rad)
+        return load_wrench
 
     def load_wrench_sensor(
         self, q_rad: np.ndarray, dq_rad_s: np.ndarray, ddq_rad_s2: np.ndarray
@@ -179,6 +241,9 @@ class WristCompensator:
         sensor's pose in the base frame at ``q_rad``.
         """
         load_wrench, rotation = self.load_wrench_sensor(q_rad, dq_rad_s, ddq_rad_s2)
+        self.last_load_wrench = load_wrench
+        if self._mounting is not None or self._route_map is not None:
+            load_wrench = self._corrected(load_wrench, q_rad)
         unloaded = np.subtract(wrench_sensor, load_wrench)  # bias + noise - contact
         residual = unloaded - self._bias
         # A sum of six floats is finite only if each is (short of 1e308, itself a fault).
@@ -207,6 +272,43 @@ class WristCompensator:
         self._bias = new_bias
         self._recent.clear()
         return shift
+
+
+def mounting_tilt(
+    weight_sensor_n: np.ndarray,
+    gravity_dir_sensor: np.ndarray,
+    weight_std_n: float,
+    samples: int,
+    min_sigmas: float = 4.0,
+) -> np.ndarray | None:
+    """The sensor's tilt (3, 3: its axes in the model's sensor frame) from a weight at rest.
+
+    ``weight_sensor_n`` (3,): the mean force a held object adds to the reading's
+    compensated "contact" (its weight as the sensor reports it: downwards, sensor axes);
+    ``gravity_dir_sensor`` (3,): where the model says down is, in the model's sensor frame;
+    ``weight_std_n``: the per-axis std of the samples averaged, ``samples`` of them. A sensor
+    mounted turned by ``R`` reports the weight turned by ``R^T``: the smallest rotation
+    between the two directions is ``R`` less its turn about the vertical, which no single
+    orientation shows and which does not matter while the orientation stays (transport and
+    presenting keep the gripper down). Returns None when the angle is within ``min_sigmas``
+    standard errors of the weight's direction (noise, not mounting: nothing to learn).
+    """
+    w = np.asarray(weight_sensor_n, dtype=float)
+    g = np.asarray(gravity_dir_sensor, dtype=float)
+    wn, gn = float(np.linalg.norm(w)), float(np.linalg.norm(g))
+    if not (wn > 0.0 and gn > 0.0 and samples > 0 and math.isfinite(weight_std_n)):
+        return None
+    measured, expected = w / wn, g / gn
+    # measured = R^T expected, i.e. R turns the measured direction onto the expected one:
+    # the smallest such rotation is about their cross product, by the angle between them.
+    axis = np.cross(measured, expected)
+    sin_angle = float(np.linalg.norm(axis))
+    angle = math.atan2(sin_angle, float(measured @ expected))
+    if angle <= min_sigmas * weight_std_n / (math.sqrt(samples) * wn) or sin_angle < 1e-12:
+        return None
+    k = axis / sin_angle
+    skew = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * skew + (1.0 - math.cos(angle)) * (skew @ skew)
 
 
 class JointAccelerationEstimator:

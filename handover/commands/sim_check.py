@@ -9,6 +9,13 @@ acceleration, and from the commanded acceleration (which the servo lag makes wro
 ``rtf`` is simulated seconds per wall second of the sim alone (sync + read, timed over
 another ``--seconds`` at rest); ``rtf_cpu`` the same per second of this process's CPU time
 (what a busy machine cannot steal).
+
+Then (3) ``residual_bands_n``: what the controller's own compensation leaves of the reading
+with nobody touching, as in an episode (the nominal tool, the test object identified at the
+grasp, the loop's drift tracking and re-zero): along the shipped transport and for
+``--seconds`` still at the handover pose, each as the RMS of the compensated force's norm
+below 5 Hz (the mean included), 5-50 Hz, above 50 Hz and in total, on ``--seed`` with the
+configuration's error model (:func:`residual_bands`).
 """
 
 from __future__ import annotations
@@ -21,11 +28,15 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from perception.gestures import Gesture
+
 if TYPE_CHECKING:
     import numpy as np
 
+    from behaviors.config import ControllerConfig
+    from robot.compensation import CompensationSettings
     from robot.model import InertialParams, UR5eModel
-    from robot.sim import SimUR5e
+    from robot.sim import SimParams, SimUR5e
 
 NAME = "sim-check"
 HELP = "run the simulated UR5e at rest and along a Ruckig motion; sensor statistics vs the model"
@@ -41,6 +52,9 @@ MOTION_LIMITS = (1.0, 2.0, 10.0)
 TEST_PAYLOAD_MASS_KG = 1.0
 TEST_PAYLOAD_COM_M = (0.0, 0.0, 0.05)
 TEST_PAYLOAD_INERTIA_KGM2 = (6e-4, 6e-4, 6e-4, 0.0, 0.0, 0.0)
+#: The shipped scenario whose handover pose ends the residual bands' transport (all shipped
+#: scenarios share it).
+BAND_SCENARIO = "cooperative"
 
 
 def _seconds(text: str) -> float:
@@ -162,6 +176,166 @@ def _motion_phase(
     }
 
 
+#: The residual bands' edges [Hz]: below the first, between, above the second.
+BAND_EDGES_HZ = (5.0, 50.0)
+#: Cycles of transport left out at its start: the cycle the load model switches to the
+#: identified object still carries the object's weight as "contact" (the detector restarts).
+TRANSPORT_SKIP_CYCLES = 10
+#: After the handover pose is reached, the still period starts this late (the servo settles
+#: and the controller re-zeroes the bias after 0.3 s still) [s].
+REST_DELAY_S = 0.5
+
+
+def force_bands_n(force_n: np.ndarray, period_s: float) -> dict[str, float]:
+    """RMS [N] of the norm of the force (n, 3) in each band: ``below_5hz`` (the mean
+    included), ``5_to_50hz``, ``above_50hz`` and ``total``; each band is the force's
+    Fourier components in it (zero-phase, the whole record at once)."""
+    import numpy as np
+
+    f = np.asarray(force_n, dtype=float)
+    spectrum = np.fft.rfft(f, axis=0)
+    freqs = np.fft.rfftfreq(len(f), period_s)
+    low, high = BAND_EDGES_HZ
+    bands = {
+        "below_5hz": freqs < low,
+        "5_to_50hz": (freqs >= low) & (freqs < high),
+        "above_50hz": freqs >= high,
+    }
+    out = {}
+    for name, mask in bands.items():
+        part = np.fft.irfft(np.where(mask[:, None], spectrum, 0.0), n=len(f), axis=0)
+        out[name] = float(np.sqrt(np.mean(np.sum(part**2, axis=1))))
+    out["total"] = float(np.sqrt(np.mean(np.sum(f**2, axis=1))))
+    return out
+
+
+class ResidualRunError(RuntimeError):
+    """The residual run did not reach the still period (the controller faulted: a noise-free
+    sensor, for one, trips the frozen-reading rule)."""
+
+
+class NobodyTouching:
+    """A gesture detector for runs in which nobody touches the arm: it never reports a contact.
+
+    The residual figures measure the compensation, not perception: with the shipped
+    detector a false onset on a moving arm would pause the transport (the chart's bump rule)
+    and the motion would no longer be the shipped one. With no contact reported, the loop's
+    compensation runs as in an episode in which the detector is right."""
+
+    in_contact = False
+    current = Gesture.NO_CONTACT
+    last_window_t_s = 0.0
+    last_probabilities = None
+
+    def push(self, t_s: float, force_sensor_n: np.ndarray) -> tuple[()]:
+        del t_s, force_sensor_n
+        return ()
+
+    def reset(self, baseline_n: tuple[float, float, float] | None = None) -> None:
+        del baseline_n
+
+
+def episode_residuals(
+    params: SimParams,
+    seed: int,
+    rest_s: float,
+    config: ControllerConfig | None = None,
+    compensation: CompensationSettings | None = None,
+) -> dict[str, np.ndarray]:
+    """The compensated contact force [N] (n, 3, base frame) of the controller's own loop on
+    the simulated arm, nobody touching: the shipped transport (home to the shipped scenarios'
+    handover pose, gripper down, with the 1 kg test object identified at the grasp and the
+    nominal tool; from :data:`TRANSPORT_SKIP_CYCLES` after the load model switches) and then
+    ``rest_s`` still at the handover pose (from :data:`REST_DELAY_S` after arriving, the bias
+    re-zeroed there as in an episode). Keys ``transport`` and ``rest``. The controller is
+    ``config`` (default: sim_configs/controller.toml) with :class:`NobodyTouching` for its
+    detector, and ``compensation`` its wrist compensation's settings (default: the
+    defaults, what an episode uses)."""
+    import numpy as np
+    import pinocchio as pin
+
+    from behaviors.controller import HandoverController
+    from handover.clock import SimClock
+    from handover.episode import (
+        HOME_POSITION_M,
+        HOME_SEED_RAD,
+        EpisodeTracker,
+        drive,
+        load_controller_config,
+    )
+    from handover.loop import HandoverLoop, rotation_from_rpy
+    from handover.world.scenario import load_scenario
+    from robot.model import ROBOTIQ_2F85, InertialParams, UR5eModel
+    from robot.motion import MotionLimits, solve_ik
+    from robot.sim import SimUR5e
+
+    config = config or load_controller_config(None)
+    handover = load_scenario(BAND_SCENARIO).handover
+    model = UR5eModel(tool=ROBOTIQ_2F85)
+    rotation = rotation_from_rpy(handover.orientation_rpy)
+    q_home = solve_ik(model, pin.SE3(rotation, np.array(HOME_POSITION_M)), HOME_SEED_RAD)
+    payload = InertialParams(TEST_PAYLOAD_MASS_KG, TEST_PAYLOAD_COM_M, TEST_PAYLOAD_INERTIA_KGM2)
+    sim = SimUR5e(params, payload, np.random.default_rng(seed), q_home)
+    speeds = config.speeds
+    limits = MotionLimits(
+        speeds.max_velocity_rad_s, speeds.max_acceleration_rad_s2, speeds.max_jerk_rad_s3
+    )
+    controller = HandoverController(config, HOME_POSITION_M, handover.position_m)
+    detector: Any = NobodyTouching()
+    route = (HOME_POSITION_M, handover.position_m)
+    loop = HandoverLoop(
+        sim,
+        model,
+        controller,
+        detector,
+        ROBOTIQ_2F85,
+        rotation,
+        limits,
+        compensation=compensation,
+        route_m=route,
+    )
+    transport: list[np.ndarray] = []
+    rest: list[np.ndarray] = []
+    present_at: list[float] = []
+
+    def observe(record: Any, outputs: Any) -> bool:
+        if outputs.state == "transport":
+            transport.append(record.force_contact_base_n)
+        elif outputs.state == "present":
+            if not present_at:
+                present_at.append(record.t_s)
+            since = record.t_s - present_at[0]
+            if since >= REST_DELAY_S:
+                rest.append(record.force_contact_base_n)
+            return since >= REST_DELAY_S + rest_s
+        return outputs.state not in ("idle", "acquire", "transport")  # anything else: stop
+
+    with sim:
+        drive(loop, SimClock(sim.period_s), 30.0 + rest_s, EpisodeTracker(), observer=observe)
+    if not transport or not rest:
+        outputs = loop.last_outputs
+        reason = outputs.fault_reason if outputs is not None else None
+        state = outputs.state if outputs is not None else "start-up"
+        raise ResidualRunError(f"the controller stopped in {state!r}: {reason}")
+    return {
+        "transport": np.array(transport[TRANSPORT_SKIP_CYCLES:]).reshape(-1, 3),
+        "rest": np.array(rest).reshape(-1, 3),
+    }
+
+
+def residual_bands(
+    params: SimParams,
+    seed: int,
+    rest_s: float,
+    config: ControllerConfig | None = None,
+    compensation: CompensationSettings | None = None,
+) -> dict[str, dict[str, float]]:
+    """:func:`force_bands_n` of :func:`episode_residuals`' rest and transport [N]."""
+    forces = episode_residuals(params, seed, rest_s, config, compensation)
+    period = params.arm.period_s
+    return {name: force_bands_n(forces[name], period) for name in ("rest", "transport")}
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -188,6 +362,13 @@ def run(args: argparse.Namespace) -> int:
         rtf, rtf_cpu = _time_sim(sim, args.seconds)
         sys.stderr.write("sim-check: Ruckig motion out and back\n")
         motion = _motion_phase(sim, model, load, sim.truth.bias_sensor.copy())
+    sys.stderr.write("sim-check: the controller's compensation in transport and at rest\n")
+    bands: dict[str, dict[str, float]] | None = None
+    bands_error = None
+    try:
+        bands = residual_bands(params, args.seed, args.seconds)
+    except ResidualRunError as exc:
+        bands_error = str(exc)
     result: dict[str, Any] = {
         "seed": args.seed,
         "seconds": args.seconds,
@@ -205,6 +386,16 @@ def run(args: argparse.Namespace) -> int:
         "static_force_error_n": [float(v) for v in error[:3]],
         "static_torque_error_nm": [float(v) for v in error[3:]],
         "motion": motion,
+        "residual_bands_n": bands,
+        "residual_bands_setup": {
+            "seed": args.seed,
+            "errors": params.sensor.errors,
+            "rest_s": args.seconds,
+            "object_kg": TEST_PAYLOAD_MASS_KG,
+            "transport": f"home to the {BAND_SCENARIO} scenario's handover pose",
+            "bands_hz": list(BAND_EDGES_HZ),
+            "error": bands_error,
+        },
     }
     if args.json:
         sys.stdout.write(json.dumps(result) + "\n")
@@ -239,5 +430,19 @@ def _report(r: dict[str, Any], mean: np.ndarray, n: int) -> str:
         _row("residual max, measured acc", m["residual_max_n"]),
         _row("residual rms, commanded acc", m["commanded_accel_residual_rms_n"]),
         _row("residual max, commanded acc", m["commanded_accel_residual_max_n"]),
+        f"the controller's compensation, nobody touching (errors "
+        f"{r['residual_bands_setup']['errors']!r}): RMS of the force's norm [N]\n",
+        f"  {'':<26}"
+        + "".join(f"{h:>9}" for h in ("< 5 Hz", "5-50 Hz", "> 50 Hz", "total"))
+        + "\n",
     ]
+    if r["residual_bands_n"] is None:
+        lines.append(f"  not measured: {r['residual_bands_setup']['error']}\n")
+        return "".join(lines)
+    for phase, label in (
+        ("rest", "still at the handover pose"),
+        ("transport", "shipped transport"),
+    ):
+        b = r["residual_bands_n"][phase]
+        lines.append(_row(label, (b["below_5hz"], b["5_to_50hz"], b["above_50hz"], b["total"])))
     return "".join(lines)

@@ -20,6 +20,11 @@ between arm, sensor, read(), command_joints() and apply_contact().
   sensor's ``rnea`` are skipped (same bits): this case shows that shortcut, replay the
   moving arm.
 
+Every case runs twice in the same sitting: with ``errors = "ideal"`` (the sensor's bias,
+drift and noise only: the simulator without its error model) and ``"realistic"`` (the
+error model of :mod:`robot.sim.errors` at sensor.toml's default ranges); the ratio column
+is realistic / ideal, what the error model costs.
+
 Run: ``.venv/bin/python benchmarks/bench_sim.py``
 """
 
@@ -35,7 +40,7 @@ import pinocchio as pin
 
 from robot.model import InertialParams, UR5eModel
 from robot.motion import JointTrajectory, MotionLimits
-from robot.sim import SimParams, SimUR5e
+from robot.sim import SensorParams, SimParams, SimUR5e
 
 RUNS = 7
 STEPS = 2500  # 5 s of simulated time per run
@@ -43,8 +48,9 @@ HOME_RAD = np.array([0.0, -1.9, 1.9, -1.57, -1.57, 0.0])
 OBJECT = InertialParams(1.0, (0.0, 0.0, 0.05), (6e-4, 6e-4, 6e-4, 0.0, 0.0, 0.0))
 
 
-def _holding(seed: int) -> SimUR5e:
-    sim = SimUR5e(SimParams(), OBJECT, np.random.default_rng(seed), HOME_RAD)
+def _holding(seed: int, errors: str = "realistic") -> SimUR5e:
+    params = SimParams(sensor=SensorParams(errors=errors))  # type: ignore[arg-type]
+    sim = SimUR5e(params, OBJECT, np.random.default_rng(seed), HOME_RAD)
     sim.set_gripper(True)
     for _ in range(200):
         sim.sync()
@@ -149,8 +155,8 @@ def main() -> None:
     period_us = SimParams().arm.period_s * 1e6
     print(f"simulated UR5e, {RUNS} runs x {STEPS} periods of {period_us:.0f} us (medians)")
     print(
-        f"{'case':<10}{'us/step':>10}{'RTF wall':>10}{'RTF cpu':>10}"
-        f"{'numpy add us':>14}{'pin.aba us':>12}"
+        f"{'case':<10}{'errors':>10}{'us/step':>10}{'RTF wall':>10}{'RTF cpu':>10}"
+        f"{'cpu ratio':>10}{'numpy add us':>14}{'pin.aba us':>12}"
     )
     cases = (
         ("rest", _rest),
@@ -160,11 +166,15 @@ def main() -> None:
         ("touched", _touched),
     )
     for name, make in cases:
-        wall_us, cpu_us, add_us, aba_us = _measure(make(_holding(1)))
-        print(
-            f"{name:<10}{wall_us:>10.1f}{period_us / wall_us:>9.1f}x"
-            f"{period_us / cpu_us:>9.1f}x{add_us:>14.2f}{aba_us:>12.2f}"
-        )
+        ideal_cpu_us = 0.0
+        for errors in ("ideal", "realistic"):
+            wall_us, cpu_us, add_us, aba_us = _measure(make(_holding(1, errors)))
+            ideal_cpu_us = ideal_cpu_us or cpu_us
+            print(
+                f"{name:<10}{errors:>10}{wall_us:>10.1f}{period_us / wall_us:>9.1f}x"
+                f"{period_us / cpu_us:>9.1f}x{cpu_us / ideal_cpu_us:>9.2f}x"
+                f"{add_us:>14.2f}{aba_us:>12.2f}"
+            )
     sim = _holding(2)
     parts = {
         # Holding still the arm sits at an exact fixed point: its step and the sensor's rnea

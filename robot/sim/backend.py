@@ -141,6 +141,7 @@ class SimUR5e(BackendContext):
         self._sensor_accels = {k: d.a_gf[6] for k, d in self._sensor_data.items()}
         self._sensor_poses = {k: d.oMi[6] for k, d in self._sensor_data.items()}
         self._accel_ddq: np.ndarray | None = None  # the ddq the last flange motion was for
+        self._flange_key = b""  # its q and ddq, bit for bit
         self._flange: tuple[tuple[float, float, float], list] = ((0.0, 0.0, 0.0), [])
         self._contact_force: list[float] = [0.0, 0.0, 0.0]  # true contact force, sensor frame
         self._settled: np.ndarray | None = None  # the error model's fixed-point output
@@ -367,6 +368,11 @@ class SimUR5e(BackendContext):
         while the arm hands out the same ``ddq``."""
         if ddq is self._accel_ddq:
             return self._flange
+        key = self._arm.q_rad.tobytes() + ddq.tobytes()
+        if key == self._flange_key:  # the same pose and acceleration (a steady push)
+            self._accel_ddq = ddq
+            return self._flange
+        self._flange_key = key
         model, data, _ = self._sensor_now
         attached = self.truth.object_attached
         pin.forwardKinematics(model, data, self._arm.q_rad)  # rnea leaves the poses alone

@@ -45,6 +45,7 @@ class CableWrench:
         self._harmonic = 1j * np.repeat([1.0, 2.0], 6)
         self._angles = np.zeros(12)
         self._last_q: np.ndarray | None = None
+        self._last_bytes = b""
         self._last = np.zeros(6)
 
     @classmethod
@@ -76,10 +77,15 @@ class CableWrench:
 
     def at(self, q_rad: np.ndarray) -> np.ndarray:
         """The cable's wrench (6,) at joint angles ``q_rad`` (6,) [rad]. The last answer is
-        kept for the same array (the simulated arm hands out the same one while still); the
-        result is read-only."""
+        kept for the same angles (the simulated arm holds a pose bit for bit while still,
+        pushed or not); the result is read-only."""
         if q_rad is self._last_q and not q_rad.flags.writeable:
             return self._last
+        key = q_rad.tobytes()
+        if key == self._last_bytes:
+            self._last_q = q_rad
+            return self._last
+        self._last_bytes = key
         angles = self._angles
         angles[:6] = q_rad
         angles[6:] = q_rad

@@ -10,7 +10,7 @@ axis (sensor frame), so that a sudden step of ``dF`` newtons rings with a first 
 about ``gain * dF`` (default gain 0.05-0.15 N per N).
 
 Each sample's change of the contact force is an impulse on ``y'`` followed by the exact
-free motion of the mode over the period; once the ring has died out (below 1e-9 N) and the
+free motion of the mode over the period; once the ring has died out (below 1 uN) and the
 contact is steady, nothing is computed.
 """
 
@@ -23,7 +23,7 @@ from scipy.linalg import expm
 
 from robot.sim.errors.ranges import ErrorRanges
 
-_QUIET_N = 1e-9
+_QUIET_N = 1e-6
 
 
 class ArmRinging:

@@ -13,8 +13,9 @@ Model, per horizontal axis of the base frame:
 ``y'' + 2 zeta w y' + w^2 y = -m w^2 a_h`` with ``a_h`` the flange's horizontal
 acceleration and ``m`` the swinging mass [kg = N per m/s^2]; the tug ``y`` [N] is turned
 into the sensor frame. Default: 0.5-2 Hz, damping ratio 0.05-0.3, 0.05-0.3 kg. The input is
-held over each period (exact zero-order-hold discretisation); nothing is computed while the
-loop hangs still and the flange does not accelerate.
+held over each period (exact zero-order-hold discretisation). Once the tug has died down below
+0.1 mN (a thousandth of the sensor's noise) with the flange not accelerating, the loop is let
+hang still and nothing is computed until the arm accelerates again.
 """
 
 from __future__ import annotations
@@ -26,7 +27,10 @@ from scipy.linalg import expm
 
 from robot.sim.errors.ranges import ErrorRanges
 
-_QUIET = 1e-9
+#: Below this tug [N] (and its rate over the mode's frequency) the loop hangs still.
+_QUIET_N = 1e-4
+#: Below this acceleration [m/s^2] the flange does not accelerate (a still arm's rounding).
+_STILL_M_S2 = 1e-9
 
 
 class HoseSwing:
@@ -64,7 +68,8 @@ class HoseSwing:
     def step(self, accel_x_m_s2: float, accel_y_m_s2: float) -> tuple[float, float] | None:
         """The tug [N] (x, y, base frame) at the end of this period for the flange's
         horizontal acceleration (base frame) [m/s^2] over it; None when the loop hangs still."""
-        if self._quiet and abs(accel_x_m_s2) < _QUIET and abs(accel_y_m_s2) < _QUIET:
+        still = abs(accel_x_m_s2) < _STILL_M_S2 and abs(accel_y_m_s2) < _STILL_M_S2
+        if self._quiet and still:
             return None
         a11, a12, b1, a21, a22, b2 = self._step
         yx, vx, yy, vy = self._state
@@ -74,9 +79,9 @@ class HoseSwing:
         nvy = a21 * yy + a22 * vy + b2 * accel_y_m_s2
         self._state = [nyx, nvx, nyy, nvy]
         scale = self._rate_scale
-        self._quiet = (
-            max(abs(nyx), abs(nyy), abs(nvx) / scale, abs(nvy) / scale) < _QUIET
-            and abs(accel_x_m_s2) < _QUIET
-            and abs(accel_y_m_s2) < _QUIET
-        )
+        if still and max(abs(nyx), abs(nyy), abs(nvx) / scale, abs(nvy) / scale) < _QUIET_N:
+            self._quiet = True
+            self._state = [0.0, 0.0, 0.0, 0.0]
+            return None
+        self._quiet = False
         return (nyx, nyy)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from handover.cli import main
@@ -98,3 +99,52 @@ def test_bad_sensor_file_is_one_line_and_exit_2(
 def test_missing_robot_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["sim-check", "--robot-config", str(tmp_path / "none.toml")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def _one_part(**ranges: object) -> SimParams:
+    """The realistic arm with only the given parts on, and a sensor of little noise."""
+    from dataclasses import replace
+
+    from robot.sim import SensorParams
+    from robot.sim.errors import ErrorRanges
+
+    off = ErrorRanges(
+        tool_mass_error=0.0,
+        tool_com_error_m=0.0,
+        tool_inertia_error=0.0,
+        object_size_m=(0.08, 0.08),
+        mounting_deg=(0.0, 0.0),
+        lowpass_hz=(1000.0, 1000.0),
+        latency_s=(0.0, 0.0),
+        cable_peak_n=(0.0, 0.0),
+        cable_peak_nm=(0.0, 0.0),
+        vibration_n_per_m_s2=(0.0, 0.0),
+        ringing_gain=(0.0, 0.0),
+        swing_kg=(0.0, 0.0),
+    )
+    sensor = SensorParams(noise_std_n=0.02, noise_std_nm=0.001)
+    return SimParams(sensor=sensor, error_ranges=replace(off, **ranges))  # type: ignore[arg-type]
+
+
+def test_the_learned_parts_take_their_error_out_of_the_transport() -> None:
+    from handover.commands.sim_check import episode_residuals
+    from robot.compensation import CompensationSettings
+
+    def transport_offset(params: SimParams, settings: CompensationSettings) -> float:
+        f = episode_residuals(params, 2, 0.2, compensation=settings)["transport"]
+        return float(np.linalg.norm(f.mean(axis=0)))
+
+    nothing = CompensationSettings(mounting_tilt=False)
+    # The object's weight turned by a 2 deg mounting: a lasting offset, unless learned.
+    mounted = _one_part(mounting_deg=(2.0, 2.0))
+    untilted = transport_offset(mounted, nothing)
+    assert untilted > 0.05  # up to 1 kg x g x sin(2 deg) = 0.34 N, by the axis's direction
+    assert transport_offset(mounted, CompensationSettings()) < 0.3 * untilted
+    # The cable's pull changing along the route: mapped at start-up with nothing held.
+    cabled = _one_part(cable_peak_n=(1.0, 1.0), cable_peak_nm=(0.05, 0.05))
+    plain = episode_residuals(cabled, 2, 0.2, compensation=nothing)["transport"]
+    mapped = episode_residuals(
+        cabled, 2, 0.2, compensation=CompensationSettings(mounting_tilt=False, route_map=True)
+    )["transport"]
+    drift = [float(np.max(np.abs(f - f[:50].mean(axis=0)))) for f in (plain, mapped)]
+    assert drift[0] > 0.1 and drift[1] < 0.5 * drift[0]

@@ -106,6 +106,12 @@ def _drive(
         backend.sync()
         clock.wait()
     loop.zero_sensor()
+    if loop.maps_route:  # learned at start-up, nothing held
+        for record in loop.map_route():
+            if recorder is not None:
+                recorder.write(record)
+            backend.sync()
+            clock.wait()
     truth = world.truth if world is not None else None
     tail = -1
     overrun = False

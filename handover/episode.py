@@ -42,6 +42,7 @@ from handover.world.scenario import Scenario
 from handover.world.sim_world import build_sim_world
 from perception.detector import GestureDetector
 from robot.backend import Backend
+from robot.compensation import CompensationSettings
 from robot.ik import solve_ik
 from robot.model import ROBOTIQ_2F85, InertialParams, UR5eModel
 from robot.trajectory import MotionLimits
@@ -155,8 +156,12 @@ def build_loop(
     tool: InertialParams = ROBOTIQ_2F85,
     home_position_m: tuple[float, float, float] = HOME_POSITION_M,
     compensator: Compensator | None = None,
+    compensation: CompensationSettings | None = None,
 ) -> HandoverLoop:
     """The controller stack (controller, shipped detector, Ruckig limits) on ``backend``.
+    ``compensator``: where the contact wrench comes from (default: the wrist compensation
+    with ``compensation``'s settings; its start-up route map runs from home to the handover
+    pose).
 
     The detector's network runs in numpy, on one thread (torch, if something else imported
     it, is held to one thread too): for a window this small, more threads only add
@@ -184,4 +189,6 @@ def build_loop(
         rotation,
         limits,
         compensator=compensator,
+        compensation=compensation,
+        route_m=(home_position_m, handover_position_m),
     )

@@ -39,7 +39,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
@@ -53,11 +54,18 @@ from handover.record.cycle import CycleRecord
 from perception.detector import GestureDetector
 from perception.gestures import LABELS, GestureEvent
 from robot.backend import Backend, GripperState, RobotState
-from robot.compensation import ContactWrench, JointAccelerationEstimator, WristCompensator
+from robot.compensation import (
+    CompensationSettings,
+    ContactWrench,
+    JointAccelerationEstimator,
+    WristCompensator,
+    mounting_tilt,
+)
 from robot.errors import RobotError
 from robot.identification import HeldMassEstimator
 from robot.ik import solve_ik
 from robot.model import InertialParams, UR5eModel
+from robot.route_map import RouteMapLearner
 from robot.trajectory import JointTrajectory, MotionLimits
 
 #: Time constant of the held-mass estimate [s]. The gate reads it every cycle, so its lag is
@@ -70,6 +78,8 @@ NO_CONTACT_N = (0.0, 0.0, 0.0)
 #: The static identification does not observe inertia; at the slow speeds used near people
 #: its rotational term is far below the sensor's noise (a 1 kg cube: 1e-3 kg m^2).
 OBJECT_CUBE_SIDE_M = 0.08
+#: Cycles of the grasp's last readings the mounting tilt is learned from (0.1 s at 500 Hz).
+GRASP_RECENT_CYCLES = 50
 
 
 def _frozen(value: np.ndarray) -> np.ndarray:
@@ -190,7 +200,12 @@ class HandoverLoop:
     real arm). ``orientation_base``: the flange orientation (3x3, base frame) used for every
     motion goal; ``limits``: joint speed limits near people. ``compensator``: where the
     contact wrench comes from (default: a :class:`~robot.compensation.WristCompensator` with
-    a zero bias, re-zeroed at rest after the start-up cycles, :meth:`zero_sensor`).
+    a zero bias and ``compensation``'s settings, re-zeroed at rest after the start-up cycles,
+    :meth:`zero_sensor`). What the compensation learns about the arm (the sensor's mounting
+    tilt at the grasp, the start-up route map) it learns only into a ``WristCompensator``.
+    ``route_m``: the flange positions (base frame) of the route's two ends, home and the
+    handover pose, for the start-up route map (:meth:`map_route`, with
+    ``compensation.route_map``).
     """
 
     def __init__(
@@ -204,6 +219,8 @@ class HandoverLoop:
         limits: MotionLimits,
         tcp_offset_m: float = 0.15,
         compensator: Compensator | None = None,
+        compensation: CompensationSettings | None = None,
+        route_m: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None,
     ) -> None:
         self.backend = backend
         self.model = model
@@ -213,8 +230,15 @@ class HandoverLoop:
         self._rotation_goal = np.asarray(orientation_base, float)
         state = backend.read()
         if compensator is None:
-            compensator = WristCompensator(model, np.zeros(6), tool)
+            compensator = WristCompensator(model, np.zeros(6), tool, compensation)
         self.compensator = compensator
+        #: The compensator the loop teaches what it learns of the arm (None: it learns nothing).
+        self._learning = compensator if isinstance(compensator, WristCompensator) else None
+        self.route_m = route_m
+        #: The start-up runs :meth:`map_route` (the compensation's ``route_map`` setting).
+        self.maps_route = bool(
+            self._learning is not None and self._learning.settings.route_map and route_m
+        )
         self.held = HeldMassEstimator(
             tool.mass_kg, gripper_mass_kg=tool.mass_kg, time_constant_s=HELD_MASS_TAU_S
         )
@@ -245,6 +269,9 @@ class HandoverLoop:
         self._observed = False  # observe() has run (the zeroing note is logged once)
         # Mean compensated wrench over the last grasp settle (gripper-only model), for the COM.
         self._grasp_mean = np.zeros(6)
+        #: The last 0.1 s of that wrench's force (the object held by then), for the weight's
+        #: direction and noise (the mounting tilt).
+        self._grasp_recent: deque[np.ndarray] = deque(maxlen=GRASP_RECENT_CYCLES)
         self._grasp_n = 0
         self.grasp: GraspEstimate | None = None
         self.last_outputs: ControllerOutputs | None = None
@@ -270,7 +297,7 @@ class HandoverLoop:
                 if sensing.detect:
                     events, probabilities = self._detect(t, sensed.contact.wrench_contact_sensor)
             outputs = self._decide(state, sensed, events, cycle_overrun)
-            self._apply_sensing_requests(outputs, sensed.rotation_base_sensor)
+            self._apply_sensing_requests(outputs, sensed.rotation_base_sensor, state.q_rad)
         except Exception as exc:  # any failure: fault, hold the object, brake
             outputs = self._fail(t, f"{type(exc).__name__}: {exc}")
         outputs = self._move(t, outputs)
@@ -319,6 +346,40 @@ class HandoverLoop:
         self.compensator.rezero()
         self.detector.reset(baseline_n=NO_CONTACT_N)
 
+    def map_route(self, settle_s: float = 0.3) -> Iterator[CycleRecord]:
+        """A start-up with nothing held, after :meth:`zero_sensor`: move along the route (home
+        to the handover pose and back, at the motion limits) learning its map (the
+        compensation's ``route_map``), then hold still ``settle_s`` [s] and re-zero the bias
+        under the new model. Yields each cycle's record after commanding it (the caller syncs,
+        as for :meth:`observe`). Needs ``route_m`` and a ``WristCompensator``."""
+        learning = self._learning
+        if self.route_m is None or learning is None:
+            raise RobotError("map_route needs the route's ends (route_m) and a WristCompensator")
+        q_home = np.array(self.backend.read().q_rad)
+        target = pin.SE3(self._rotation_goal, np.asarray(self.route_m[1], float))
+        learner = RouteMapLearner(q_home, solve_ik(self.model, target, q_home))
+        notes = ["mapping the route with nothing held"]
+        for goal in (learner.q_to_rad, q_home):
+            self.trajectory.set_target(goal)
+            while not self.trajectory.done:
+                yield self._route_cycle(learner, notes)
+                notes = []
+        learning.set_route_map(learner.fit(learning.bias))
+        for _ in range(int(round(settle_s / self.backend.period_s))):
+            yield self._route_cycle(None, [])
+        learning.rezero()
+
+    def _route_cycle(self, learner: RouteMapLearner | None, notes: list[str]) -> CycleRecord:
+        """One cycle of :meth:`map_route`: read, compensate, feed the learner, step the
+        motion, command, record."""
+        state = self.backend.read()
+        sensed = self._compensate(state, track_drift=False)
+        if learner is not None and sensed.contact is not None and self._learning is not None:
+            learner.add(state.q_rad, state.wrench_sensor, self._learning.last_load_wrench)
+        self._q_cmd = self.trajectory.step().q_rad  # read-only (JointSample)
+        self._command(self._q_cmd, None)
+        return self._record(state, sensed, 0.0, 0.0, notes=notes)
+
     # -- 2. compensate ---------------------------------------------------------------------------
     def _compensate(self, state: RobotState, track_drift: bool) -> _Sensed:
         """The contact wrench of this reading (None when the reading is not finite) and the
@@ -349,8 +410,10 @@ class HandoverLoop:
         if track_grasp:
             self._grasp_n = min(self._grasp_n + 1, 100)
             self._grasp_mean += (contact.wrench_contact_sensor - self._grasp_mean) / self._grasp_n
+            self._grasp_recent.append(contact.wrench_contact_sensor[:3])
         elif self._grasp_n:
             self._grasp_mean[:] = 0.0
+            self._grasp_recent.clear()
             self._grasp_n = 0
 
     # -- 4. detect -------------------------------------------------------------------------------
@@ -390,16 +453,19 @@ class HandoverLoop:
         )
         return self.controller.step(inputs)
 
-    def _apply_sensing_requests(self, outputs: ControllerOutputs, rotation: np.ndarray) -> None:
+    def _apply_sensing_requests(
+        self, outputs: ControllerOutputs, rotation: np.ndarray, q_rad: np.ndarray
+    ) -> None:
         """Reconfigure the sensing side as the decision asks (the one place it changes during
         an episode): the object's load on (with its centre of mass from the grasp's mean
-        wrench, ``rotation``: this cycle's sensor orientation) or off, and a bias re-zero."""
+        wrench, ``rotation``: this cycle's sensor orientation, and the sensor's mounting tilt
+        learned from the object's weight, the arm at rest at ``q_rad``) or off, and a bias
+        re-zero."""
         if outputs.load_changed == "with_object":
             mass = outputs.expected_mass_kg or 0.0
             gravity_sensor = rotation.T @ self._gravity_dir_base
-            self.grasp = grasped_object_from_residual(
-                self._grasp_mean, gravity_sensor, mass, self._com_prior
-            )
+            mean = self._learn_mounting(gravity_sensor, q_rad)
+            self.grasp = grasped_object_from_residual(mean, gravity_sensor, mass, self._com_prior)
             obj = InertialParams.solid_cube(mass, self.grasp.com_m, OBJECT_CUBE_SIDE_M)
             load = self.tool.combined(obj)
             self.compensator.set_load(load)
@@ -413,6 +479,23 @@ class HandoverLoop:
                 self.compensator.rezero()
             except RobotError:
                 pass  # no readings under this load yet: keep the bias; the next re-zero will do
+
+    def _learn_mounting(self, gravity_sensor: np.ndarray, q_rad: np.ndarray) -> np.ndarray:
+        """With the compensation's ``mounting_tilt`` on, the sensor's tilt from the grasped
+        object's weight (the grasp's recent "contact" force): the compensator models it from
+        now on. Returns the grasp's mean wrench in the model's axes (for the centre of mass)."""
+        mean = self._grasp_mean
+        recent = self._grasp_recent
+        learning = self._learning
+        if learning is None or not learning.settings.mounting_tilt or len(recent) < 2:
+            return mean
+        forces = np.asarray(recent)
+        std = float(np.sqrt(np.mean(np.var(forces, axis=0, ddof=1))))
+        tilt = mounting_tilt(forces.mean(axis=0), gravity_sensor, std, len(forces))
+        if tilt is None:
+            return mean
+        learning.set_mounting(tilt, q_rad)
+        return np.concatenate((tilt @ mean[:3], tilt @ mean[3:]))
 
     # -- 6. move ---------------------------------------------------------------------------------
     def _move(self, t: float, outputs: ControllerOutputs) -> ControllerOutputs:

@@ -255,6 +255,7 @@ def episode_residuals(
     import pinocchio as pin
 
     from behaviors.controller import HandoverController
+    from behaviors.states import ChartState
     from handover.clock import SimClock
     from handover.episode import (
         HOME_POSITION_M,
@@ -295,21 +296,23 @@ def episode_residuals(
         compensation=compensation,
         route_m=route,
     )
+    # The states before the handover pose is reached (the motion measured runs in them).
+    carrying = frozenset({ChartState.IDLE, ChartState.ACQUIRE, ChartState.TRANSPORT})
     transport: list[np.ndarray] = []
     rest: list[np.ndarray] = []
     present_at: list[float] = []
 
     def observe(record: Any, outputs: Any) -> bool:
-        if outputs.state == "transport":
+        if outputs.state is ChartState.TRANSPORT:
             transport.append(record.force_contact_base_n)
-        elif outputs.state == "present":
+        elif outputs.state is ChartState.PRESENT:
             if not present_at:
                 present_at.append(record.t_s)
             since = record.t_s - present_at[0]
             if since >= REST_DELAY_S:
                 rest.append(record.force_contact_base_n)
             return since >= REST_DELAY_S + rest_s
-        return outputs.state not in ("idle", "acquire", "transport")  # anything else: stop
+        return outputs.state not in carrying  # anything else: stop
 
     with sim:
         drive(loop, SimClock(sim.period_s), 30.0 + rest_s, EpisodeTracker(), observer=observe)

@@ -10,7 +10,10 @@ passes it (python-statemachine's ``contrib.timeout`` uses wall-clock threads: no
 
 An exception in any action enters its target and then ``error.execution``, which the chart
 routes to ``fault`` like every other fault. ``fault`` holds the object, stops the arm and never
-opens the gripper. docs/chart.md describes every state and event.
+opens the gripper. ``stop_requested`` (with its ``reason``) is the one safe stop, accepted in
+every operating state: the arm brakes and holds in ``stopped``, the gripper command stays what
+it was (closed on a held object; open in a release already under way). docs/chart.md
+describes every state and event.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from behaviors.commands import (
 )
 from behaviors.config import ControllerConfig
 from behaviors.release_gate import GateVerdict
-from behaviors.states import ChartState
+from behaviors.states import BEFORE_RETREAT, BEFORE_TRANSPORT, ChartState
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,6 +76,7 @@ class HandoverChart(StateChart):
 
     done = State(final=True)
     safe_hold = State(final=True)
+    stopped = State(final=True)
     fault = State(final=True)
 
     start = operating.idle.to(operating.acquire)
@@ -119,6 +123,7 @@ class HandoverChart(StateChart):
     load_remains = operating.verify.to(operating.regrasp)
     gripper_closed = operating.regrasp.to(operating.present)
     regrasp_timeout = operating.regrasp.to(fault)
+    stop_requested = operating.to(stopped)
     fault_detected = operating.to(fault)
     error_execution = operating.to(fault)
 
@@ -142,6 +147,7 @@ class HandoverChart(StateChart):
         self.object_released = False
         self.outcome: Outcome | None = None
         self.fault_reason: str | None = None
+        self.stop_reason: str | None = None
         self._present_deadline_s = 0.0
         super().__init__()
 
@@ -170,6 +176,17 @@ class HandoverChart(StateChart):
         one. The request is cleared: one re-zero per entry into ``present``."""
         pending, self._rezero_pending = self._rezero_pending, False
         return pending
+
+    def goals_ahead(self, state: ChartState) -> tuple[PositionBase, ...]:
+        """The flange positions [m, base frame] that the way on from ``state`` (the active
+        leaf state) will move to and that are known now: the handover pose before transport,
+        home from the handover pose on (a cue's target is not: it follows the tap). The loop
+        plans their IK ahead."""
+        if state in BEFORE_TRANSPORT:
+            return (self.handover_position_m,)
+        if state in BEFORE_RETREAT:
+            return (self.home_position_m,)
+        return ()
 
     def take_commands(self) -> tuple[tuple[MotionCommand, ...], LoadChange | None]:
         """Return and clear the motion commands and load change issued since the last call."""
@@ -277,6 +294,14 @@ class HandoverChart(StateChart):
         self.outcome = "released" if self.object_released else "kept"
         why = "contact did not clear" if str(event) == "pause_timeout" else "too many bumps"
         self.motions.append(Stop(f"safe hold: {why}"))
+
+    def on_enter_stopped(self, reason: Any = None) -> None:
+        # The gripper command stays: closed on a held object (acquire to regrasp, a kept
+        # retreat), open in a release under way (releasing, verify) or after a handover.
+        self.deadline = None
+        self.outcome = "released" if self.object_released else "kept"
+        self.stop_reason = str(reason) if reason is not None else "stop requested"
+        self.motions.append(Stop(f"stop: {self.stop_reason}"))
 
     def on_enter_fault(
         self, event: Any = None, reason: Any = None, error: BaseException | None = None

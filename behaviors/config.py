@@ -224,14 +224,17 @@ class CueConfig:
 
 @dataclass(frozen=True, slots=True)
 class SafetyLimits:
-    """Fault rules on the raw reading and the compensated force (see behaviors.safety)."""
+    """Fault rules on the raw reading and the compensated force (see behaviors.safety), and
+    how many late cycles in a row the loop rides out (``overrun_cycles_max``: a late cycle
+    leaves the servo on the last target, which servoJ tolerates; that many in a row stop the
+    arm safely, :meth:`behaviors.controller.HandoverController.request_stop`)."""
 
     force_limit_n: float = 40.0  # [N] compensated contact force norm: above it, fault
     sensor_force_range_n: float = 50.0  # [N] UR5e wrist sensor range, per axis
     sensor_torque_range_nm: float = 10.0  # [Nm] UR5e wrist sensor range, per axis
     saturation_margin: float = 0.95  # [1] |reading| >= margin * range counts as saturated
     frozen_cycles_max: int = 10  # identical raw readings in a row allowed; one more faults
-    overrun_cycles_max: int = 1  # consecutive overrun cycles that fault
+    overrun_cycles_max: int = 2  # late cycles in a row that stop the arm safely
 
     def __post_init__(self) -> None:
         _positive(self, "force_limit_n", "sensor_force_range_n", "sensor_torque_range_nm")

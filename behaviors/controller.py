@@ -8,9 +8,16 @@ the raw reading for the fault rules) and calls :meth:`HandoverController.step`, 
 re-zero request, a payload change, the state, the outcome, the gate's verdict).
 
 The controller turns continuous readings into the chart's events and sends one only when
-something changes and the active state accepts it (one ``send`` costs about 0.1 ms; a cycle
-2 ms). Safety rules run first every cycle. Any exception, in the chart's actions or here,
-ends in the fault state: the gripper is never opened on a fault.
+something changes and the active state accepts it, and at most one per cycle: a ``send`` is
+python-statemachine's whole engine, 0.3-0.5 ms of a 2 ms cycle, so an event that finds the
+chart already moved on this cycle waits for the next cycle, in order (docs/realtime.md).
+Faults and the safe stop are never held back. Safety rules run first every cycle. Any
+exception, in the chart's actions or here, ends in the fault state: the gripper is never
+opened on a fault.
+
+The safe stop: :meth:`HandoverController.request_stop` (with a reason) takes the chart to
+``stopped`` at the next step, from any operating state: the arm brakes and holds, the
+gripper command stays as it was. ``overrun_cycles_max`` late cycles in a row request it too.
 """
 
 from __future__ import annotations
@@ -39,7 +46,8 @@ from behaviors.states import MOVING, PAUSED, ChartState
 from perception.gestures import Gesture, GestureEvent
 
 _ONSET_EVENTS = {Gesture.GRAB: "grab", Gesture.SLIP: "slip", Gesture.TOUCH: "touch"}
-_ALWAYS = frozenset({"fault_detected"})
+#: Accepted by every operating state (transitions from ``operating``), and never held back.
+_ALWAYS = frozenset({"fault_detected", "stop_requested"})
 #: Clock arithmetic slack [s]: a duration within 1 ns of its limit has reached it.
 _EPS_S = 1e-9
 
@@ -105,6 +113,7 @@ class ControllerOutputs(NamedTuple):
     ``outcome``: set once the episode has an outcome; ``done``: a final state is reached.
     ``gate``: the release gate's verdict while engaged. ``events_sent``: the chart events of
     this cycle. ``expected_mass_kg``: the payload mass the load share uses [kg].
+    ``stop_reason``: why the chart stopped (``stopped``), else None.
     """
 
     t_s: float
@@ -119,6 +128,7 @@ class ControllerOutputs(NamedTuple):
     fault_reason: str | None
     expected_mass_kg: float | None
     events_sent: tuple[str, ...]
+    stop_reason: str | None = None
 
     @property
     def motion(self) -> MotionCommand | None:
@@ -179,6 +189,10 @@ class HandoverController:
         self._latched_fault: str | None = None
         self._latched_step = -1
         self._sent: list[str] = []
+        #: Events held back to a later cycle (one send per cycle), oldest first.
+        self._held_back: list[tuple[str, dict[str, Any]]] = []
+        self._stop_request: str | None = None
+        self._late_cycles = 0
 
     @property
     def state(self) -> ChartState:
@@ -216,7 +230,24 @@ class HandoverController:
             fault_reason=self._latched_fault or self.chart.fault_reason,
             expected_mass_kg=self._expected_mass_kg,
             events_sent=tuple(self._sent),
+            stop_reason=self.chart.stop_reason,
         )
+
+    def request_stop(self, reason: str) -> None:
+        """Ask for the safe stop: the next :meth:`step` sends ``stop_requested`` (unless a fault
+        fires on that cycle, or the chart has already ended). The arm brakes on a Ruckig stop
+        and holds; the gripper command stays (closed on a held object, open in a release
+        already under way). The first reason asked for is the one recorded. Only sets a flag,
+        so it may be called from a signal handler or another thread."""
+        if self._stop_request is None:
+            self._stop_request = str(reason)
+
+    def goals_ahead(self) -> tuple[tuple[float, float, float], ...]:
+        """The flange positions [m, base frame] the chart will move to next and knows now
+        (:meth:`behaviors.chart.HandoverChart.goals_ahead`), for planning ahead."""
+        if self._latched_fault is not None:
+            return ()
+        return self.chart.goals_ahead(self._state_id)
 
     def fault(self, t_s: float, reason: str) -> None:
         """Enter the fault state for a failure found outside the controller (an exception in
@@ -238,10 +269,19 @@ class HandoverController:
         raw = np.asarray(inp.wrench_raw_sensor, dtype=float).reshape(6)
         force = np.asarray(inp.force_contact_base_n, dtype=float).reshape(3)
         held = float(inp.held_mass_kg)
-        fault = self._safety.update(raw, force, held, bool(inp.cycle_overrun))
+        fault = self._safety.update(raw, force, held)
         if fault is not None:
             self._fault(t, str(fault))
             return _NOTHING
+        self._late_cycles = self._late_cycles + 1 if inp.cycle_overrun else 0
+        if self._late_cycles >= self.config.safety.overrun_cycles_max:
+            self.request_stop(f"overrun: {self._late_cycles} late cycles in a row")
+        if self._stop_request is not None:
+            self._send("stop_requested", t, reason=self._stop_request)
+            return _NOTHING
+        while self._held_back and not self._sent:  # the oldest held-back event that still fits
+            event, kwargs = self._held_back.pop(0)
+            self._send(event, t, **kwargs)
         contact_now = inp.active_gesture.is_contact
         self._steps.update(float(force[0]), float(force[1]), float(force[2]), contact_now)
         if not self._started:
@@ -469,8 +509,12 @@ class HandoverController:
 
     def _send(self, event: str, t: float, **kwargs: Any) -> None:
         state = self._state_id
-        if event not in _ALWAYS and state not in _ACCEPTS.get(event, ()):
-            return
+        if event not in _ALWAYS:
+            if state not in _ACCEPTS.get(event, ()):
+                return
+            if self._sent:  # the chart has moved on this cycle: the next cycle sends it
+                self._held_back.append((event, kwargs))
+                return
         self._sent.append(event)
         self.chart.send_at(event, t, **kwargs)
         if self.chart.motions:

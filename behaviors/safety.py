@@ -8,8 +8,10 @@ gripper is never opened. The checks, in the order they are reported:
   torque axis at that share of +-10 Nm (the reading no longer measures the contact);
 - ``frozen``: the raw reading identical, bit for bit, for more than ``frozen_cycles_max``
   cycles (a live sensor's noise, 0.07-0.2 N per axis, never repeats exactly);
-- ``force_limit``: the compensated contact force norm above ``force_limit_n``;
-- ``overrun``: ``overrun_cycles_max`` consecutive cycles that missed their deadline.
+- ``force_limit``: the compensated contact force norm above ``force_limit_n``.
+
+Late cycles are not a fault: ``overrun_cycles_max`` of them in a row stop the arm safely
+(the controller's stop path, :meth:`behaviors.controller.HandoverController.request_stop`).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 
 from behaviors.config import SafetyLimits
 
-FaultKind = Literal["non_finite", "saturated", "frozen", "force_limit", "overrun"]
+FaultKind = Literal["non_finite", "saturated", "frozen", "force_limit"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,37 +105,27 @@ def check_frozen(repeats: int, limits: SafetyLimits) -> Fault | None:
     return None
 
 
-def check_overrun(consecutive_overruns: int, limits: SafetyLimits) -> Fault | None:
-    """Return an ``overrun`` fault when ``overrun_cycles_max`` cycles in a row overran."""
-    if consecutive_overruns >= limits.overrun_cycles_max:
-        return Fault("overrun", f"{consecutive_overruns} consecutive cycle overrun(s)")
-    return None
-
-
 class SafetyMonitor:
-    """Applies every rule each cycle, keeping the two counters the rules need."""
+    """Applies every rule each cycle, keeping what the frozen-reading rule needs."""
 
-    __slots__ = ("limits", "_previous", "_repeats", "_overruns")
+    __slots__ = ("limits", "_previous", "_repeats")
 
     def __init__(self, limits: SafetyLimits) -> None:
         self.limits = limits
         self._previous: list[float] | None = None
         self._repeats = 0
-        self._overruns = 0
 
     def update(
         self,
         wrench_raw_sensor: np.ndarray | Sequence[float],
         force_contact_base_n: np.ndarray | Sequence[float],
         held_mass_kg: float,
-        cycle_overrun: bool,
     ) -> Fault | None:
         """Return the first fault this cycle's readings fire, or None."""
         raw = _values(wrench_raw_sensor, 6)
         force = _values(force_contact_base_n, 3)
         self._repeats = self._repeats + 1 if raw == self._previous else 0
         self._previous = raw
-        self._overruns = self._overruns + 1 if cycle_overrun else 0
         limits = self.limits
         # Fast path (every cycle of a healthy sensor): all finite, far from every limit.
         if math.isfinite(sum(raw) + sum(force) + held_mass_kg):
@@ -145,7 +137,6 @@ class SafetyMonitor:
                 and t_max < limits.saturation_margin * limits.sensor_torque_range_nm
                 and self._repeats <= limits.frozen_cycles_max
                 and force_norm <= limits.force_limit_n
-                and self._overruns < limits.overrun_cycles_max
             ):
                 return None
         return (
@@ -153,5 +144,4 @@ class SafetyMonitor:
             or check_saturation(raw, limits)
             or check_frozen(self._repeats, limits)
             or check_force_limit(math.hypot(*force), limits)
-            or check_overrun(self._overruns, limits)
         )

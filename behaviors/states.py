@@ -32,6 +32,7 @@ class ChartState(enum.StrEnum):
     RETREAT_PAUSED = "retreat_paused"
     DONE = "done"
     SAFE_HOLD = "safe_hold"
+    STOPPED = "stopped"
     FAULT = "fault"
 
 
@@ -57,6 +58,12 @@ BEFORE_LOAD_MODEL = frozenset({S.IDLE, S.ACQUIRE})
 #: the missing weight would show as a lasting "contact" all through transport.
 NO_DRIFT_TRACKING = HANDING_OVER | {S.ACQUIRE}
 #: The chart's final states: the episode is over.
-FINAL = frozenset({S.DONE, S.SAFE_HOLD, S.FAULT})
+FINAL = frozenset({S.DONE, S.SAFE_HOLD, S.STOPPED, S.FAULT})
+#: The operating states: ``stop_requested`` (the safe stop) and ``fault_detected`` leave each.
+OPERATING = frozenset(ChartState) - FINAL
+#: The arm waits at home to carry the object to the handover pose: that goal is known.
+BEFORE_TRANSPORT = frozenset({S.IDLE, S.ACQUIRE})
+#: At the handover pose, until the retreat: the retreat's goal (home) is known.
+BEFORE_RETREAT = OFFERING | HANDING_OVER
 
 del S

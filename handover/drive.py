@@ -106,16 +106,21 @@ def _drive(
     tail = -1
     overrun = False
     overruns_before = clock.overruns
+    probe = loop.probe
     for _ in range(int(round(time_limit_s / backend.period_s))):
         record = loop.cycle(cycle_overrun=overrun, truth=truth)
         if world is not None:
             world.after_cycle(record)
+        if probe is not None:
+            probe.mark("world")  # the simulated world's time: not the controller's
         outputs = loop.last_outputs
         tracker.update(record, outputs.state if outputs is not None else "")
         if progress is not None:
             progress.update(record, tracker.final_state, loop)
         if recorder is not None:
             recorder.write(record)
+        if probe is not None:
+            probe.mark("record")  # the summary's facts and the log: the cycle's own work
         if observer is not None and outputs is not None and observer(record, outputs):
             break
         backend.sync()

@@ -111,6 +111,7 @@ class EpisodeTracker:
             "duration_s": round(t_end_s, 3),
             "final_state": self.final_state,
             "fault_reason": outputs.fault_reason if outputs is not None else None,
+            "stop_reason": outputs.stop_reason if outputs is not None else None,
             "identified_mass_kg": (
                 round(loop.grasp.mass_kg, 4) if loop.grasp is not None else None
             ),

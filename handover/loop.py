@@ -18,11 +18,20 @@ compute. The stages, each a method with one job:
    the sensing requests (re-zero the bias, the object's load on or off). The requests are
    applied right after, in one place (:meth:`_apply_sensing_requests`): the next reading is
    compensated under them;
-6. **move** (:meth:`_move`): plan the new motion commands (IK, Ruckig target), then take the
-   trajectory's sample for this cycle;
+6. **move** (:meth:`_move`): apply the new motion commands (a goal's IK solved ahead, or
+   spread over the following cycles while the arm holds: :mod:`handover.planning`), take one
+   step of planning on a quiet cycle, then the trajectory's sample for this cycle (Ruckig);
 7. **command** (:meth:`_command`): the joint target, and the gripper when its command changes;
 8. **record** (:meth:`_record`): the cycle's :class:`~handover.record.cycle.CycleRecord`, with
    the ground truth a simulated world hands in (``truth``), built once and never changed.
+
+Every cycle is bounded (docs/realtime.md): no cycle solves a whole IK, sends more than one
+chart event (the controller holds the rest back a cycle) or plans on a cycle that already
+classifies, sends an event or reconfigures the sensing. :meth:`HandoverLoop.request_stop` is
+the one entry point for a safe stop (a signal, the real arm's protective stop, an operator):
+the controller's next decision takes the chart to ``stopped``. An optional
+:class:`CycleProbe` (``probe``) times the stages for ``handover bench``; without one the
+cycle measures only its total.
 
 The chart's state after a cycle's decision sets how the next cycle senses (drift tracking,
 detection, grasp tracking: one lookup per state change). The loop sees only what a real arm
@@ -49,6 +58,7 @@ import pinocchio as pin
 from behaviors.commands import Hold, MotionCommand, MoveTo, Resume, Stop
 from behaviors.controller import ControllerInputs, ControllerOutputs, HandoverController
 from behaviors.states import BEFORE_LOAD_MODEL, NO_DRIFT_TRACKING, ChartState
+from handover.planning import GoalKey, MotionPlanner, goal_key
 from handover.record.cycle import CycleRecord
 from perception.detector import GestureDetector
 from perception.gestures import LABELS, GestureEvent
@@ -56,7 +66,6 @@ from robot.backend import Backend, GripperState, RobotState
 from robot.compensation import ContactWrench, JointAccelerationEstimator, WristCompensator
 from robot.errors import RobotError
 from robot.identification import HeldMassEstimator
-from robot.ik import solve_ik
 from robot.model import InertialParams, UR5eModel
 from robot.trajectory import JointTrajectory, MotionLimits
 
@@ -108,6 +117,23 @@ class Compensator(Protocol):
     def rezero(self) -> np.ndarray: ...
 
     def set_load(self, load: InertialParams) -> None: ...
+
+
+class CycleProbe(Protocol):
+    """Times a cycle's stages (``handover bench``; :class:`handover.bench.StageProbe`).
+
+    :meth:`begin` starts a cycle; :meth:`mark` ends the stage named (the time since the last
+    mark is that stage's); :meth:`end` gives the cycle's record and what it called: Ruckig's
+    update (``moved``) and a planning step (``planned``). The driver may mark more stages
+    after :meth:`end` (the log written: ``record``; the simulated world: ``world``)."""
+
+    def begin(self) -> None: ...
+
+    def mark(self, stage: str) -> None: ...
+
+    def end(
+        self, record: CycleRecord, outputs: ControllerOutputs | None, moved: bool, planned: bool
+    ) -> None: ...
 
 
 class _Sensing(NamedTuple):
@@ -204,13 +230,18 @@ class HandoverLoop:
         limits: MotionLimits,
         tcp_offset_m: float = 0.15,
         compensator: Compensator | None = None,
+        probe: CycleProbe | None = None,
     ) -> None:
         self.backend = backend
         self.model = model
         self.controller = controller
         self.detector = detector
         self.tool = tool
-        self._rotation_goal = np.asarray(orientation_base, float)
+        self.probe = probe
+        self.planner = MotionPlanner(model, np.asarray(orientation_base, float))
+        self._cycles = 0  # cycles run (start-up cycles included): the planner's clock
+        self._waiting: GoalKey | None = None  # a move whose goal is being solved
+        self._waiting_held = False  # ... and a Hold came after it: start it held
         state = backend.read()
         if compensator is None:
             compensator = WristCompensator(model, np.zeros(6), tool)
@@ -255,9 +286,14 @@ class HandoverLoop:
 
         ``cycle_overrun``: the previous cycle missed its deadline. ``truth``: the simulated
         world's ground truth at this cycle's time, for the record only."""
+        probe = self.probe
+        if probe is not None:
+            probe.begin()
         state = self.backend.read()
         t0 = time.perf_counter_ns()
         c0 = time.thread_time_ns()
+        if probe is not None:
+            probe.mark("read")
         t = state.t_s
         sensing = self._sensing
         sensed = _NOTHING_SENSED  # until compensated (an exception before: nothing)
@@ -267,19 +303,38 @@ class HandoverLoop:
             sensed = self._compensate(state, sensing.track_drift)
             if sensed.contact is not None:
                 self._estimate_load(sensed.contact, sensing.track_grasp)
+                if probe is not None:
+                    probe.mark("compensate")
                 if sensing.detect:
                     events, probabilities = self._detect(t, sensed.contact.wrench_contact_sensor)
+            if probe is not None:
+                probe.mark("detect")
             outputs = self._decide(state, sensed, events, cycle_overrun)
             self._apply_sensing_requests(outputs, sensed.rotation_base_sensor)
         except Exception as exc:  # any failure: fault, hold the object, brake
             outputs = self._fail(t, f"{type(exc).__name__}: {exc}")
-        outputs = self._move(t, outputs)
+        if probe is not None:
+            probe.mark("decide")
+        quiet = not (
+            outputs.events_sent
+            or probabilities is not None
+            or outputs.rezero_bias
+            or outputs.load_changed is not None
+        )
+        moved = not self.trajectory.done
+        outputs, planned = self._move(t, outputs, quiet)
+        moved = moved or not self.trajectory.done
+        if probe is not None:
+            probe.mark("plan")
         self._command(self._q_cmd, outputs.gripper_cmd_closed)
+        if probe is not None:
+            probe.mark("command")
         compute_us = (time.perf_counter_ns() - t0) / 1000.0
         compute_cpu_us = (time.thread_time_ns() - c0) / 1000.0
         self.last_outputs = outputs
         changed = self._note_state(outputs.state)
-        return self._record(
+        self._cycles += 1
+        record = self._record(
             state,
             sensed,
             compute_us,
@@ -290,6 +345,19 @@ class HandoverLoop:
             gate=outputs.gate.as_dict() if outputs.gate is not None else None,
             truth=truth(t) if truth is not None else None,
         )
+        if probe is not None:
+            probe.mark("record")
+            probe.end(record, outputs, moved, planned)
+        return record
+
+    def request_stop(self, reason: str) -> None:
+        """Stop safely, for ``reason`` (kept in the summary's ``stop_reason``): the one entry
+        point for every stop (a signal, the real arm's protective stop, an operator). The
+        controller's next decision takes the chart to ``stopped`` from any operating state:
+        the arm brakes on a Ruckig stop and holds, the gripper command stays (closed on a
+        held object, open in a release already under way). Only sets a flag: safe to call
+        from a signal handler or between cycles."""
+        self.controller.request_stop(reason)
 
     def observe(self) -> CycleRecord:
         """A start-up cycle without the controller, to zero the sensor at rest: read,
@@ -300,9 +368,12 @@ class HandoverLoop:
         t0 = time.perf_counter_ns()
         c0 = time.thread_time_ns()
         sensed = self._compensate(state, track_drift=False)
+        classified = False
         if sensed.contact is not None:
-            self._detect(state.t_s, sensed.contact.wrench_contact_sensor)
+            classified = self._detect(state.t_s, sensed.contact.wrench_contact_sensor)[1] is not None
+        self._plan_ahead(quiet=not classified)
         self._command(self._q_cmd, None)
+        self._cycles += 1
         noted, self._observed = self._observed, True
         return self._record(
             state,
@@ -382,7 +453,7 @@ class HandoverLoop:
             held_mass_kg=self.held.object_mass_kg,
             gripper_is_closed=state.gripper is GripperState.CLOSED,
             gripper_is_open=state.gripper is GripperState.OPEN,
-            motion_done=self.trajectory.done,
+            motion_done=self.trajectory.done and self._waiting is None,
             flange_position_base_m=sensed.flange_position_base_m,
             events=events,
             active_gesture=self.detector.current,
@@ -415,34 +486,67 @@ class HandoverLoop:
                 pass  # no readings under this load yet: keep the bias; the next re-zero will do
 
     # -- 6. move ---------------------------------------------------------------------------------
-    def _move(self, t: float, outputs: ControllerOutputs) -> ControllerOutputs:
-        """Plan this cycle's motion commands, then step the trajectory (``_q_cmd``). A failure
-        of either faults the controller now; returns the outputs that stand (the fault's)."""
+    def _move(self, t: float, outputs: ControllerOutputs, quiet: bool) -> tuple[ControllerOutputs, bool]:
+        """Apply this cycle's motion commands, start a move whose goal was solved on an
+        earlier cycle, plan one step ahead when ``quiet``, then step the trajectory
+        (``_q_cmd``). A failure faults the controller now; returns the outputs that stand (the
+        fault's) and whether a planning step ran."""
         try:
             for motion in outputs.motions:
-                self._plan(motion)
+                self._apply(motion)
+            self._start_solved_move()
         except Exception as exc:
             outputs = self._fail(t, f"{type(exc).__name__}: {exc}")
+        planned = self._plan_ahead(quiet)
         try:
             self._q_cmd = self.trajectory.step().q_rad  # read-only (JointSample)
         except Exception as exc:  # Ruckig refused: the last command stands (the arm holds)
             outputs = self._fail(t, f"motion: {exc}")
-        return outputs
+        return outputs, planned
 
-    def _plan(self, motion: MotionCommand) -> None:
+    def _apply(self, motion: MotionCommand) -> None:
         if isinstance(motion, MoveTo):
-            target = pin.SE3(self._rotation_goal, np.asarray(motion.position_base_m, float))
-            q_goal = solve_ik(self.model, target, self._q_cmd)
-            self.trajectory.set_target(q_goal)
+            # The joints commanded now seed the solve: a goal solved ahead from the same
+            # rest joints is this very solve, done earlier.
+            self._waiting = goal_key(motion.position_base_m, self._q_cmd)
+            self._waiting_held = False
+            if not self.planner.ready(self._waiting, self._cycles):
+                self.planner.request(self._waiting)
         elif isinstance(motion, Hold):
+            self._waiting_held = self._waiting is not None
             self.trajectory.hold()
         elif isinstance(motion, Resume):
+            if self._waiting is not None:
+                self._waiting_held = False
             self.trajectory.resume()
         elif isinstance(motion, Stop):
+            self._waiting = None
             self.trajectory.stop()
+
+    def _start_solved_move(self) -> None:
+        """Start the waiting move once its goal was solved on an earlier cycle (the current
+        motion, if any, goes on until then)."""
+        key = self._waiting
+        if key is None or not self.planner.ready(key, self._cycles):
+            return
+        self._waiting = None
+        self.trajectory.set_target(self.planner.take(key, self._cycles))
+        if self._waiting_held:
+            self.trajectory.hold()
+
+    def _plan_ahead(self, quiet: bool) -> bool:
+        """Queue the goals the chart will need while the arm rests (seeded with the joints it
+        rests at); on a quiet cycle take one planning step. True if a step ran."""
+        if self._waiting is None and self.trajectory.done:
+            for goal in self.controller.goals_ahead():
+                self.planner.prepare(goal_key(goal, self._q_cmd))
+        if not quiet or self.planner.idle:
+            return False
+        return self.planner.work(self._cycles)
 
     def _fail(self, t: float, reason: str) -> ControllerOutputs:
         """Fault the controller; brake the trajectory. The gripper command stays closed."""
+        self._waiting = None
         try:
             self.trajectory.stop()
         except Exception:

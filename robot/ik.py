@@ -3,11 +3,15 @@
 :func:`solve_ik` finds joint angles that put a frame (the flange by default) at a pose, by
 damped least squares on Pinocchio's frame Jacobian, within the joint limits, preferring the
 solution nearest the seed configuration; :mod:`robot.trajectory` moves the arm there.
+:class:`IkSolve` is the same solve in steps (the set-up, then one damped least squares
+iteration per :meth:`IkSolve.step`), so that a real-time loop can spread it over its cycles;
+its result is :func:`solve_ik`'s, bit for bit.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Generator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -84,20 +88,79 @@ def solve_ik(
     returned (each joint is moved by whole turns toward the seed where the limits allow).
     Raises UnreachableError naming the target position and the best residual otherwise.
     """
-    cfg = settings or IkSettings()
+    solve = IkSolve(model, target, q_seed_rad, frame_id, settings)
+    while not solve.step():
+        pass
+    return solve.result()
+
+
+class IkSolve:
+    """:func:`solve_ik` in steps: :meth:`step` runs the set-up (the reach check) or one damped
+    least squares iteration and returns True once the solve has finished; :meth:`result` then
+    returns the joint angles [rad] or raises what :func:`solve_ik` raises. The arguments are
+    :func:`solve_ik`'s and are checked at construction (ParameterError)."""
+
+    def __init__(
+        self,
+        model: UR5eModel,
+        target: pin.SE3,
+        q_seed_rad: np.ndarray,
+        frame_id: int | None = None,
+        settings: IkSettings | None = None,
+    ) -> None:
+        seed = np.asarray(q_seed_rad, dtype=float)
+        if seed.shape != (model.nq,) or not np.all(np.isfinite(seed)):
+            raise ParameterError("q_seed_rad", q_seed_rad, f"expected {model.nq} finite angles")
+        self._steps = _solve_steps(model, target, seed.copy(), frame_id, settings or IkSettings())
+        self._q: np.ndarray | None = None
+        self._error: Exception | None = None
+        self.steps = 0  # steps taken so far
+        self.done = False
+
+    def step(self) -> bool:
+        """Advance the solve by one step; True once it has finished (further calls: True)."""
+        if self.done:
+            return True
+        self.steps += 1
+        try:
+            next(self._steps)
+        except StopIteration as stop:
+            self._q = stop.value
+            self.done = True
+        except Exception as exc:  # the solve's own verdict (unreachable): kept for result()
+            self._error = exc
+            self.done = True
+        return self.done
+
+    def result(self) -> np.ndarray:
+        """The joint angles [rad], shape (6,); raises the solve's error. Only once done."""
+        if not self.done:
+            raise RuntimeError("the IK solve has not finished: step() it first")
+        if self._error is not None:
+            raise self._error
+        assert self._q is not None
+        return self._q
+
+
+def _solve_steps(
+    model: UR5eModel,
+    target: pin.SE3,
+    seed: np.ndarray,
+    frame_id: int | None,
+    cfg: IkSettings,
+) -> Generator[None, None, np.ndarray]:
+    """The solve of :func:`solve_ik`, yielding after the set-up and after each iteration."""
     fid = model.flange_frame_id if frame_id is None else int(frame_id)
-    seed = np.asarray(q_seed_rad, dtype=float)
-    if seed.shape != (model.nq,) or not np.all(np.isfinite(seed)):
-        raise ParameterError("q_seed_rad", q_seed_rad, f"expected {model.nq} finite angles")
     q_min = np.asarray(model.q_min_rad, dtype=float)
     q_max = np.asarray(model.q_max_rad, dtype=float)
     data = model.model.createData()
     _check_reach(model, data, target, fid, seed)
+    yield
     best_pos_err, best_rot_err = math.inf, math.inf
     solutions: list[np.ndarray] = []
     for offset in _RESTART_OFFSETS_RAD:
         q0 = np.clip(seed + offset, q_min, q_max)
-        q, pos_err, rot_err = _dls(model, data, target, q0, fid, q_min, q_max, cfg)
+        q, pos_err, rot_err = yield from _dls(model, data, target, q0, fid, q_min, q_max, cfg)
         if pos_err + rot_err < best_pos_err + best_rot_err:
             best_pos_err, best_rot_err = pos_err, rot_err
         if pos_err <= cfg.position_tolerance_m and rot_err <= cfg.rotation_tolerance_rad:
@@ -149,8 +212,9 @@ def _dls(
     q_min: np.ndarray,
     q_max: np.ndarray,
     cfg: IkSettings,
-) -> tuple[np.ndarray, float, float]:
-    """Damped least squares from ``q0``; returns (q [rad], position error [m], rotation [rad])."""
+) -> Generator[None, None, tuple[np.ndarray, float, float]]:
+    """Damped least squares from ``q0``, yielding after each iteration; returns (q [rad],
+    position error [m], rotation error [rad])."""
     q = q0.copy()
     eye = np.eye(6)
     pos_err = rot_err = math.inf
@@ -181,6 +245,7 @@ def _dls(
         if largest > cfg.max_step_rad:
             dq *= cfg.max_step_rad / largest
         q = np.clip(q + dq, q_min, q_max)
+        yield
     return q, pos_err, rot_err
 
 

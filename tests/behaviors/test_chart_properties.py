@@ -101,7 +101,6 @@ fault_inputs = st.sampled_from(
         {"wrench_raw_sensor": np.array([0, 0, 49.0, 0, 0, 0])},
         {"force_contact_base_n": np.array([45.0, 0, 0])},
         {"held_mass_kg": float("inf")},
-        {"cycle_overrun": True},
         {"wrench_raw_sensor": np.zeros(4)},
     ]
 )

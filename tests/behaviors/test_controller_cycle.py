@@ -451,8 +451,10 @@ def test_slip_after_the_grab_keeps_holding_until_contact_ends(make_rig: type[Rig
     rig = make_rig()
     rig.to_engaged()
     out = rig.revise(Gesture.GRAB, Gesture.SLIP)
-    assert out.events_sent == ("grab_ended", "slip")
-    assert out.state == "slipping"
+    # One chart event per cycle: the slip the revision brings goes on the next cycle.
+    assert out.events_sent == ("grab_ended",) and out.state == "grab_lapsed"
+    out = rig.step()
+    assert out.events_sent == ("slip",) and out.state == "slipping"
     outs = rig.run(1.0, held_mass_kg=0.0, force_contact_base_n=np.array([6.0, 0.0, 0.0]))
     assert {o.state for o in outs} == {"slipping"}
     assert all(o.gripper_cmd_closed for o in outs)
@@ -464,6 +466,7 @@ def test_slip_then_grab_engages_again(make_rig: type[Rig]) -> None:
     rig = make_rig()
     rig.to_engaged()
     rig.revise(Gesture.GRAB, Gesture.SLIP)
+    rig.step()  # the slip, held back a cycle (one chart event per cycle)
     out = rig.revise(Gesture.SLIP, Gesture.GRAB)
     assert out.state == "engaged"
 

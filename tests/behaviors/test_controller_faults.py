@@ -28,7 +28,6 @@ def _assert_faulted(out, kind: str) -> None:
         ({"wrench_raw_sensor": np.array([0, 0, -48.0, 0, 0, 0])}, "saturated"),
         ({"wrench_raw_sensor": np.array([0, 0, -10, 0, 9.6, 0])}, "saturated"),
         ({"force_contact_base_n": np.array([30.0, 30.0, 0])}, "force_limit"),
-        ({"cycle_overrun": True}, "overrun"),
     ],
 )
 @pytest.mark.parametrize("where", ["transport", "present", "engaged", "releasing"])
@@ -53,7 +52,7 @@ def test_a_fault_during_opening_closes_the_gripper_again(make_rig: type[Rig]) ->
     rig = make_rig()
     rig.to_engaged()
     assert rig.run_until("releasing", max_s=0.5, held_mass_kg=0.2).gripper_cmd_closed is False
-    out = rig.step(cycle_overrun=True)
+    out = rig.step(held_mass_kg=NAN)
     assert out.gripper_cmd_closed is True
 
 
@@ -63,7 +62,7 @@ def test_a_fault_after_the_handover_leaves_the_empty_gripper_open(make_rig: type
     rig.run_until("releasing", max_s=0.5, held_mass_kg=0.2)
     rig.object_in_gripper = False
     rig.run_until("retreat", max_s=1.0)
-    out = rig.step(cycle_overrun=True)
+    out = rig.step(held_mass_kg=NAN)
     assert out.state == "fault" and out.gripper_cmd_closed is False  # not re-closed on nothing
 
 
@@ -74,19 +73,6 @@ def test_a_reading_frozen_for_more_than_ten_cycles_faults(make_rig: type[Rig]) -
     outs = [rig.step(wrench_raw_sensor=frozen) for _ in range(11)]  # 10 repeats
     assert all(o.state == "present" for o in outs)
     _assert_faulted(rig.step(wrench_raw_sensor=frozen), "frozen")
-
-
-def test_overruns_may_be_allowed_in_a_row(make_rig: type[Rig]) -> None:
-    rig = make_rig(ControllerConfig(safety=SafetyLimits(overrun_cycles_max=3)))
-    rig.to_present()
-    for _ in range(3):
-        rig.step(cycle_overrun=True)
-        rig.step(cycle_overrun=True)
-        rig.step()
-    assert rig.state == "present"
-    rig.step(cycle_overrun=True)
-    rig.step(cycle_overrun=True)
-    _assert_faulted(rig.step(cycle_overrun=True), "overrun")
 
 
 @pytest.mark.parametrize(

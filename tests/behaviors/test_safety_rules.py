@@ -12,7 +12,6 @@ from behaviors.safety import (
     check_finite,
     check_force_limit,
     check_frozen,
-    check_overrun,
     check_saturation,
     frozen_count,
 )
@@ -58,24 +57,18 @@ def test_frozen_counts_exact_repeats_only() -> None:
     assert frozen_count(QUIET, QUIET + 1e-12, count) == 0
 
 
-def test_overrun_counts_consecutive_cycles() -> None:
-    limits = SafetyLimits(overrun_cycles_max=2)
-    assert check_overrun(1, limits) is None
-    assert check_overrun(2, limits) is not None
-
-
 def test_monitor_reports_the_first_rule_and_tracks_counters() -> None:
     monitor = SafetyMonitor(LIMITS)
     rng = np.random.default_rng(3)
     for _ in range(100):
-        assert monitor.update(QUIET + rng.normal(0, 0.1, 6), np.zeros(3), 0.5, False) is None
+        assert monitor.update(QUIET + rng.normal(0, 0.1, 6), np.zeros(3), 0.5) is None
     nan_and_saturated = np.array([np.nan, 0, -60.0, 0, 0, 0])
-    fault = monitor.update(nan_and_saturated, np.zeros(3), 0.5, True)
+    fault = monitor.update(nan_and_saturated, np.zeros(3), 0.5)
     assert fault is not None and fault.kind == "non_finite"
 
 
 def test_monitor_frozen_after_eleven_identical_readings() -> None:
     monitor = SafetyMonitor(LIMITS)
-    results = [monitor.update(QUIET, np.zeros(3), 0.5, False) for _ in range(12)]
+    results = [monitor.update(QUIET, np.zeros(3), 0.5) for _ in range(12)]
     assert results[:11] == [None] * 11
     assert results[11] is not None and results[11].kind == "frozen"

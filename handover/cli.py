@@ -26,6 +26,7 @@ COMMANDS: tuple[str, ...] = (
     "classify",
     "replay",
     "tune",
+    "bench",
 )
 
 

@@ -36,7 +36,7 @@ from handover.config import SIM_CONFIGS, load_dataclass
 from handover.drive import CycleObserver, drive
 from handover.episode_files import finish_outputs, make_out_dir, open_recorder
 from handover.episode_tracker import EpisodeTracker
-from handover.loop import Compensator, HandoverLoop, rotation_from_rpy
+from handover.loop import Compensator, CycleProbe, HandoverLoop, rotation_from_rpy
 from handover.progress import Progress
 from handover.world.person import SimulatedPerson
 from handover.world.scenario import Scenario, away_from_robot
@@ -70,6 +70,8 @@ class EpisodeOptions:
     #: and the controller's outputs; returning True ends the episode there (the tuner's
     #: shared reference episodes). It only reads: the episode up to the stop is unchanged.
     observer: CycleObserver | None = field(default=None, repr=False, compare=False)
+    #: Times the loop's stages (``handover bench``); None: the loop measures its total only.
+    probe: CycleProbe | None = field(default=None, repr=False, compare=False)
 
 
 def load_controller_config(path: Path | None) -> ControllerConfig:
@@ -91,7 +93,9 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
     away = away_from_robot(scenario.handover.position_m, "handover.position_m")
     person = SimulatedPerson(scenario.taker, person_rng, scenario.payload.mass_kg, away)
     world = SimWorld(sim, model, person, FaultSchedule(scenario.faults))
-    loop = build_loop(sim, model, config, scenario.handover.position_m, rotation)
+    loop = build_loop(
+        sim, model, config, scenario.handover.position_m, rotation, probe=options.probe
+    )
     out_dir = make_out_dir(options.out_dir, scenario.name) if options.write else None
     recorder = open_recorder(out_dir)
     progress = Progress(options.stream if options.progress else None, scenario.name)
@@ -117,6 +121,8 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
         t_presented = world.phase_start.get("present")
         summary["t_presented"] = None if t_presented is None else round(t_presented, 4)
         summary["faults_injected"] = world.faults.injected
+        if options.realtime:  # paced by the wall clock: its overruns and slack
+            summary["clock"] = clock.stats().as_dict()
         summary["out_dir"] = str(out_dir) if out_dir is not None else None
         if recorder is not None:
             recorder.write_metadata(
@@ -153,6 +159,7 @@ def build_loop(
     tool: InertialParams = ROBOTIQ_2F85,
     home_position_m: tuple[float, float, float] = HOME_POSITION_M,
     compensator: Compensator | None = None,
+    probe: CycleProbe | None = None,
 ) -> HandoverLoop:
     """The controller stack (controller, shipped detector, Ruckig limits) on ``backend``.
 
@@ -182,4 +189,5 @@ def build_loop(
         rotation,
         limits,
         compensator=compensator,
+        probe=probe,
     )

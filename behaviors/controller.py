@@ -172,6 +172,7 @@ class HandoverController:
         self._state_id = self.chart.state_id  # cached: the chart changes only in _send
         self._watcher_of = self._watchers()
         self._watcher = self._watcher_of.get(self._state_id)  # the active state's, cached too
+        self._goals_ahead = self.chart.goals_ahead(self._state_id)  # cached (same tuple)
         self._motion_step = -1
         self._entered_s = 0.0
         self._entered_step = 0
@@ -247,7 +248,7 @@ class HandoverController:
         (:meth:`behaviors.chart.HandoverChart.goals_ahead`), for planning ahead."""
         if self._latched_fault is not None:
             return ()
-        return self.chart.goals_ahead(self._state_id)
+        return self._goals_ahead
 
     def fault(self, t_s: float, reason: str) -> None:
         """Enter the fault state for a failure found outside the controller (an exception in
@@ -522,6 +523,7 @@ class HandoverController:
         new_state = self._state_id = self.chart.state_id
         if new_state is not state:
             self._watcher = self._watcher_of.get(new_state)
+            self._goals_ahead = self.chart.goals_ahead(new_state)
             self._entered_s = t
             self._entered_step = self._step_index
             if new_state is ChartState.ENGAGED:

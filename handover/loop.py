@@ -242,6 +242,8 @@ class HandoverLoop:
         self._cycles = 0  # cycles run (start-up cycles included): the planner's clock
         self._waiting: GoalKey | None = None  # a move whose goal is being solved
         self._waiting_held = False  # ... and a Hold came after it: start it held
+        self._prepared_goals: tuple[tuple[float, float, float], ...] = ()
+        self._prepared_seed: np.ndarray | None = None
         state = backend.read()
         if compensator is None:
             compensator = WristCompensator(model, np.zeros(6), tool)
@@ -538,8 +540,12 @@ class HandoverLoop:
         """Queue the goals the chart will need while the arm rests (seeded with the joints it
         rests at); on a quiet cycle take one planning step. True if a step ran."""
         if self._waiting is None and self.trajectory.done:
-            for goal in self.controller.goals_ahead():
-                self.planner.prepare(goal_key(goal, self._q_cmd))
+            goals, seed = self.controller.goals_ahead(), self._q_cmd
+            # At rest the command is one read-only array: once its goals are queued, done.
+            if goals is not self._prepared_goals or seed is not self._prepared_seed:
+                self._prepared_goals, self._prepared_seed = goals, seed
+                for goal in goals:
+                    self.planner.prepare(goal_key(goal, seed))
         if not quiet or self.planner.idle:
             return False
         return self.planner.work(self._cycles)

@@ -123,8 +123,3 @@ class MotionPlanner:
                 del self._solved[oldest]
                 del self._finished_cycle[oldest]
         return True
-
-    def forget_pending(self) -> None:
-        """Drop the solves under way (a stop or a fault: no move will wait on them)."""
-        self._solving.clear()
-        self._urgent = None

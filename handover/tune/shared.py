@@ -54,7 +54,7 @@ NEVER_N = 1e9
 #: The controller's clock slack for deadlines [s] (behaviors.controller._EPS_S).
 DEADLINE_SLACK_S = 1e-9
 #: Chart events that leave ``grab_lapsed`` before its deadline is checked.
-_LAPSE_EXITS = frozenset({"grab", "slip", "touch", "fault_detected"})
+_LAPSE_EXITS = frozenset({"grab", "slip", "touch", "fault_detected", "stop_requested"})
 
 
 def reference_config(base: ControllerConfig, grace_s: float) -> ControllerConfig:

@@ -297,3 +297,39 @@ def test_a_refused_trajectory_faults_in_the_same_cycle(model: UR5eModel) -> None
     assert loop.last_outputs.fault_reason == "motion: ruckig failed with Result.Error"
     np.testing.assert_array_equal(arm.joint_commands[-1], held_q)  # the last command stands
     np.testing.assert_array_equal(record.q_cmd_rad, held_q)
+
+
+def test_a_stop_request_brakes_the_arm_to_rest_and_keeps_the_object(model: UR5eModel) -> None:
+    loop, arm = make_loop(model)
+    run_until(loop, arm, ChartState.TRANSPORT)
+    run(loop, arm, 200)  # moving towards the handover pose
+    loop.request_stop("protective stop")
+    record = run(loop, arm, 1)[0]
+    assert record.chart_state is ChartState.STOPPED
+    assert loop.last_outputs is not None and loop.last_outputs.stop_reason == "protective stop"
+    records = run(loop, arm, 750)  # 1.5 s: braking from the motion's speed
+    steps = [float(np.abs(b - a).max()) for a, b in zip(arm.joint_commands, arm.joint_commands[1:])]
+    braking = steps[-751:]
+    assert braking[0] > 0.0 and braking[-1] == 0.0  # a Ruckig stop: it slows, then holds
+    assert all(r.gripper_cmd_closed for r in records)
+    assert [closed for _, closed in arm.gripper_commands] == [True]  # never opened
+    assert loop.trajectory.done and loop.trajectory.goal_rad is None
+    assert loop.controller.state is ChartState.STOPPED
+
+
+def test_one_late_cycle_is_ridden_out_two_in_a_row_stop(model: UR5eModel) -> None:
+    loop, arm = make_loop(model)
+    run_until(loop, arm, ChartState.TRANSPORT)
+    run(loop, arm, 50)
+    for _ in range(3):
+        record = loop.cycle(cycle_overrun=True)
+        arm.sync()
+        assert record.chart_state is None and loop.controller.state is ChartState.TRANSPORT
+        run(loop, arm, 1)
+    loop.cycle(cycle_overrun=True)
+    arm.sync()
+    record = loop.cycle(cycle_overrun=True)
+    arm.sync()
+    assert record.chart_state is ChartState.STOPPED and record.gripper_cmd_closed
+    assert loop.last_outputs is not None
+    assert loop.last_outputs.stop_reason == "overrun: 2 late cycles in a row"

@@ -281,8 +281,8 @@ class HandoverController:
             self._send("stop_requested", t, reason=self._stop_request)
             return _NOTHING
         while self._held_back and not self._sent:  # the oldest held-back event that still fits
-            event, kwargs = self._held_back.pop(0)
-            self._send(event, t, **kwargs)
+            name, kwargs = self._held_back.pop(0)
+            self._send(name, t, **kwargs)
         contact_now = inp.active_gesture.is_contact
         self._steps.update(float(force[0]), float(force[1]), float(force[2]), contact_now)
         if not self._started:

@@ -372,7 +372,9 @@ class HandoverLoop:
         sensed = self._compensate(state, track_drift=False)
         classified = False
         if sensed.contact is not None:
-            classified = self._detect(state.t_s, sensed.contact.wrench_contact_sensor)[1] is not None
+            classified = (
+                self._detect(state.t_s, sensed.contact.wrench_contact_sensor)[1] is not None
+            )
         self._plan_ahead(quiet=not classified)
         self._command(self._q_cmd, None)
         self._cycles += 1
@@ -488,7 +490,9 @@ class HandoverLoop:
                 pass  # no readings under this load yet: keep the bias; the next re-zero will do
 
     # -- 6. move ---------------------------------------------------------------------------------
-    def _move(self, t: float, outputs: ControllerOutputs, quiet: bool) -> tuple[ControllerOutputs, bool]:
+    def _move(
+        self, t: float, outputs: ControllerOutputs, quiet: bool
+    ) -> tuple[ControllerOutputs, bool]:
         """Apply this cycle's motion commands, start a move whose goal was solved on an
         earlier cycle, plan one step ahead when ``quiet``, then step the trajectory
         (``_q_cmd``). A failure faults the controller now; returns the outputs that stand (the

@@ -7,7 +7,6 @@ import pytest
 from behaviors_rig import Rig
 
 from behaviors.commands import Stop
-from behaviors.config import ControllerConfig, SafetyLimits
 
 NAN = float("nan")
 

@@ -308,7 +308,8 @@ def test_a_stop_request_brakes_the_arm_to_rest_and_keeps_the_object(model: UR5eM
     assert record.chart_state is ChartState.STOPPED
     assert loop.last_outputs is not None and loop.last_outputs.stop_reason == "protective stop"
     records = run(loop, arm, 750)  # 1.5 s: braking from the motion's speed
-    steps = [float(np.abs(b - a).max()) for a, b in zip(arm.joint_commands, arm.joint_commands[1:])]
+    commands = arm.joint_commands
+    steps = [float(np.abs(b - a).max()) for a, b in zip(commands, commands[1:], strict=False)]
     braking = steps[-751:]
     assert braking[0] > 0.0 and braking[-1] == 0.0  # a Ruckig stop: it slows, then holds
     assert all(r.gripper_cmd_closed for r in records)

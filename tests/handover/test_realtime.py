@@ -181,7 +181,9 @@ def test_no_cycle_exceeds_the_budget_nor_sends_or_plans_more_than_once(tours: li
         assert max(counter.cpu_us) < GENEROUS_BUDGET_US
         assert max(counter.sends) <= 1  # faults and stops aside, none here
         # A planning step never shares a cycle with a chart event or a classifier hop.
-        for sends, planned, record in zip(counter.sends, counter.planned, counter.records):
+        for sends, planned, record in zip(
+            counter.sends, counter.planned, counter.records, strict=True
+        ):
             if planned:
                 assert sends == 0 and record.probabilities is None
 
@@ -196,7 +198,7 @@ def test_no_move_takes_a_goal_solved_on_its_own_cycle(tours: list) -> None:
 def test_transport_and_retreat_start_on_the_cycle_they_are_asked_for(tours: list) -> None:
     """Solved ahead while the arm rested: the motion starts on the chart's cycle, the cue's
     motion (a goal nobody knew) a few cycles later, after its solve, with the arm holding."""
-    for summary, counter, _ in tours:
+    for _, counter, _ in tours:
         for k, out in enumerate(counter.outputs):
             moves = [m for m in out.motions if type(m).__name__ == "MoveTo"]
             if not moves:
@@ -205,7 +207,8 @@ def test_transport_and_retreat_start_on_the_cycle_they_are_asked_for(tours: list
             if moves[0].reason.startswith("come closer"):
                 assert np.array_equal(q_now, q_before)  # holds while its goal is solved
                 later = next(
-                    j for j in range(k + 1, len(counter.records))
+                    j
+                    for j in range(k + 1, len(counter.records))
                     if not np.array_equal(counter.records[j].q_cmd_rad, q_now)
                 )
                 assert 1 < later - k < 20

@@ -16,8 +16,9 @@ compute. The stages, each a method with one job:
    object's load is modelled: its weight would read as contact);
 5. **decide** (:meth:`_decide`): the controller's step: gripper command, motion commands and
    the sensing requests (re-zero the bias, the object's load on or off). The requests are
-   applied right after, in one place (:meth:`_apply_sensing_requests`): the next reading is
-   compensated under them;
+   applied in one place (:meth:`_apply_sensing_requests`), at the start of the next cycle,
+   before its reading is compensated: the next reading is compensated under them, and the
+   cycle that changed state does not also pay for the reconfiguration (docs/realtime.md);
 6. **move** (:meth:`_move`): apply the new motion commands (a goal's IK solved ahead, or
    spread over the following cycles while the arm holds: :mod:`handover.planning`), take one
    step of planning on a quiet cycle, then the trajectory's sample for this cycle (Ruckig);
@@ -242,6 +243,9 @@ class HandoverLoop:
         self._cycles = 0  # cycles run (start-up cycles included): the planner's clock
         self._waiting: GoalKey | None = None  # a move whose goal is being solved
         self._waiting_held = False  # ... and a Hold came after it: start it held
+        #: The last decision's sensing requests (and its cycle's sensor orientation), applied
+        #: at the start of the next cycle.
+        self._requests: tuple[ControllerOutputs, np.ndarray] | None = None
         self._prepared_goals: tuple[tuple[float, float, float], ...] = ()
         self._prepared_seed: np.ndarray | None = None
         state = backend.read()
@@ -302,6 +306,9 @@ class HandoverLoop:
         events: tuple[GestureEvent, ...] = ()
         probabilities: dict[str, float] | None = None
         try:
+            requests, self._requests = self._requests, None
+            if requests is not None:  # the last decision's: before this reading is compensated
+                self._apply_sensing_requests(*requests)
             sensed = self._compensate(state, sensing.track_drift)
             if sensed.contact is not None:
                 self._estimate_load(sensed.contact, sensing.track_grasp)
@@ -312,7 +319,8 @@ class HandoverLoop:
             if probe is not None:
                 probe.mark("detect")
             outputs = self._decide(state, sensed, events, cycle_overrun)
-            self._apply_sensing_requests(outputs, sensed.rotation_base_sensor)
+            if outputs.rezero_bias or outputs.load_changed is not None:
+                self._requests = (outputs, sensed.rotation_base_sensor)
         except Exception as exc:  # any failure: fault, hold the object, brake
             outputs = self._fail(t, f"{type(exc).__name__}: {exc}")
         if probe is not None:
@@ -466,9 +474,10 @@ class HandoverLoop:
         return self.controller.step(inputs)
 
     def _apply_sensing_requests(self, outputs: ControllerOutputs, rotation: np.ndarray) -> None:
-        """Reconfigure the sensing side as the decision asks (the one place it changes during
-        an episode): the object's load on (with its centre of mass from the grasp's mean
-        wrench, ``rotation``: this cycle's sensor orientation) or off, and a bias re-zero."""
+        """Reconfigure the sensing side as a decision asks (the one place it changes during
+        an episode), before the next reading: the object's load on (with its centre of mass
+        from the grasp's mean wrench, ``rotation``: the decision cycle's sensor orientation)
+        or off, and a bias re-zero."""
         if outputs.load_changed == "with_object":
             mass = outputs.expected_mass_kg or 0.0
             gravity_sensor = rotation.T @ self._gravity_dir_base

@@ -29,8 +29,10 @@ import numpy as np
 from handover.errors import WriterProcessError
 from handover.record.cycle import CycleRecord
 
-#: Cycles per message to the child: 0.5 s of the loop, about 40 KB pickled.
-BATCH_CYCLES = 250
+#: Cycles per message to the child: 50 ms of the loop, about 4 KB pickled. The cycle that
+#: sends pickles the batch: 250 cycles (40 KB) made that cycle 1-3 ms long, over the budget
+#: of a 2 ms cycle (docs/realtime.md); 25 cost a tenth of that, and a write every 25 cycles.
+BATCH_CYCLES = 25
 
 
 def pack(record: CycleRecord) -> tuple[Any, ...]:

@@ -149,16 +149,31 @@ def test_a_cycle_runs_its_stages_in_the_documented_order(model: UR5eModel) -> No
     calls: list[str] = []
     spy(arm, "read", calls)
     for stage in (
+        "_apply_sensing_requests",
         "_compensate",
         "_estimate_load",
         "_detect",
         "_decide",
-        "_apply_sensing_requests",
         "_move",
         "_command",
         "_record",
     ):
         spy(loop, stage, calls)
+    loop.cycle()
+    # The transport's decision asked for the object's load: applied before this reading.
+    assert calls == [
+        "read",
+        "_apply_sensing_requests",
+        "_compensate",
+        "_estimate_load",
+        "_detect",
+        "_decide",
+        "_move",
+        "_command",
+        "_record",
+    ]
+    arm.sync()
+    calls.clear()
     loop.cycle()
     assert calls == [
         "read",
@@ -166,7 +181,6 @@ def test_a_cycle_runs_its_stages_in_the_documented_order(model: UR5eModel) -> No
         "_estimate_load",
         "_detect",
         "_decide",
-        "_apply_sensing_requests",
         "_move",
         "_command",
         "_record",
@@ -224,11 +238,12 @@ def test_the_objects_load_is_modelled_from_the_cycle_after_the_decision(model: U
         if record.chart_state is ChartState.TRANSPORT:
             break
     assert loop.last_outputs is not None and loop.last_outputs.load_changed == "with_object"
-    # Compensated under the gripper alone up to the decision, then with the object.
-    assert loads[-2] == pytest.approx(ROBOTIQ_2F85.mass_kg)
-    assert loads[-1] == pytest.approx(ROBOTIQ_2F85.mass_kg + 0.5, abs=0.02)
-    assert loop.grasp is not None and loop.grasp.mass_kg == pytest.approx(0.5, abs=0.02)
+    # Compensated under the gripper alone up to the decision, then with the object: the
+    # request is applied before the next reading (not on the cycle that changed state).
+    assert loads[-1] == pytest.approx(ROBOTIQ_2F85.mass_kg)
     nxt = run(loop, arm, 1)[0]
+    assert compensator.load.mass_kg == pytest.approx(ROBOTIQ_2F85.mass_kg + 0.5, abs=0.02)
+    assert loop.grasp is not None and loop.grasp.mass_kg == pytest.approx(0.5, abs=0.02)
     assert np.linalg.norm(nxt.force_contact_base_n) < 0.3  # the carried object is no contact
 
 

@@ -211,7 +211,12 @@ class HandoverController:
             except Exception as exc:  # any failure here is a fault, never a release
                 self._fault(inputs.t_s, f"exception: {exc!r}")
                 gate, rezero = None, False
-        motions, load = self.chart.take_commands()
+        chart = self.chart
+        # Most cycles leave nothing to take (and the chart's every attribute write is costly).
+        motions: tuple[MotionCommand, ...] = ()
+        load: LoadChange | None = None
+        if chart.motions or chart.load_change is not None:
+            motions, load = chart.take_commands()
         if self._latched_fault is not None and self._step_index == self._latched_step:
             motions = (*motions, Stop(f"fault: {self._latched_fault}"))
         if motions:

@@ -305,8 +305,8 @@ class HandoverLoop:
         sensed = _NOTHING_SENSED  # until compensated (an exception before: nothing)
         events: tuple[GestureEvent, ...] = ()
         probabilities: dict[str, float] | None = None
+        requests, self._requests = self._requests, None
         try:
-            requests, self._requests = self._requests, None
             if requests is not None:  # the last decision's: before this reading is compensated
                 self._apply_sensing_requests(*requests)
             sensed = self._compensate(state, sensing.track_drift)
@@ -325,12 +325,9 @@ class HandoverLoop:
             outputs = self._fail(t, f"{type(exc).__name__}: {exc}")
         if probe is not None:
             probe.mark("decide")
-        quiet = not (
-            outputs.events_sent
-            or probabilities is not None
-            or outputs.rezero_bias
-            or outputs.load_changed is not None
-        )
+        # The cycles that already send a chart event, classify or reconfigure the sensing
+        # take no planning step.
+        quiet = not (outputs.events_sent or probabilities is not None or requests is not None)
         moved = not self.trajectory.done
         outputs, planned = self._move(t, outputs, quiet)
         moved = moved or not self.trajectory.done

@@ -7,7 +7,8 @@ the episode start), ``wait()`` (end this cycle, start the next), ``overruns`` an
 - :class:`SimClock` advances the episode time by exactly one period per ``wait()``
   (``t_s = cycles * period_s``, no float drift). With ``realtime=True`` it also paces itself
   to the wall clock through a :class:`DeadlineClock`, for watching an episode: the episode
-  time, and so every result, is the same either way.
+  time, and so every result, is the same either way, as long as the controller is not told of
+  ``overrun_cycles_max`` late cycles in a row (then it stops the arm safely).
 - :class:`DeadlineClock` keeps absolute ticks on the wall clock (``next_tick += period``,
   as upkie's rate limiter does), so a late cycle never shifts the grid of later ones. A
   ``wait()`` that finds its deadline already passed is an overrun: it is counted, the ticks

@@ -231,7 +231,8 @@ class SimClock:
 
     ``t_s`` is ``cycles * period_s``. With ``realtime=True`` each ``wait()`` also sleeps to
     an absolute wall-clock deadline (a :class:`DeadlineClock`), for watching; the episode
-    time does not depend on it, so results are identical with and without.
+    time does not depend on it, so results are identical with and without (unless late
+    cycles in a row make the controller stop the arm).
     """
 
     def __init__(self, period_s: float, *, realtime: bool = False) -> None:

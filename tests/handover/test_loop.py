@@ -342,6 +342,11 @@ def test_one_late_cycle_is_ridden_out_two_in_a_row_stop(model: UR5eModel) -> Non
         arm.sync()
         assert record.chart_state is None and loop.controller.state is ChartState.TRANSPORT
         run(loop, arm, 1)
+    # Ridden out: the trajectory goes on one sample per cycle, no jump after a late one.
+    commands = arm.joint_commands[-8:]
+    steps = [float(np.abs(b - a).max()) for a, b in zip(commands, commands[1:], strict=False)]
+    assert min(steps) > 0.0  # still moving
+    assert max(abs(b - a) for a, b in zip(steps, steps[1:], strict=False)) < 0.1 * min(steps)
     loop.cycle(cycle_overrun=True)
     arm.sync()
     record = loop.cycle(cycle_overrun=True)

@@ -4,8 +4,10 @@ Encoding four JSON messages a cycle and compressing chunks costs about 90 us of 
 cycle in-process: the largest single cost of a simulated episode, and on a real arm a stall
 the 500 Hz loop should not carry. :class:`WriterProcess` moves it to a child process: the
 loop's side turns each :class:`~handover.record.cycle.CycleRecord` into plain Python values
-(a few microseconds), sends them in batches of :data:`BATCH_CYCLES` over a pipe, and the
-child runs the in-process :class:`~handover.record.writer.EpisodeRecorder` on them. The file
+and pickles them (a few microseconds), sends them in batches of :data:`BATCH_CYCLES` over a
+pipe, and the child runs the in-process :class:`~handover.record.writer.EpisodeRecorder` on
+them. Each cycle pickles its own values, so the cycle that sends a batch only joins bytes and
+writes them: no cycle pickles a whole batch (docs/realtime.md). The file
 is byte-identical to writing in-process (a test compares them); nothing of the simulation
 depends on the child, so an episode is as deterministic as one written in-process.
 
@@ -17,7 +19,9 @@ on the next batch or at ``close``.
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing
+import pickle
 import signal
 from collections.abc import Mapping
 from multiprocessing.connection import Connection
@@ -29,10 +33,11 @@ import numpy as np
 from handover.errors import WriterProcessError
 from handover.record.cycle import CycleRecord
 
-#: Cycles per message to the child: 50 ms of the loop, about 4 KB pickled. The cycle that
-#: sends pickles the batch: 250 cycles (40 KB) made that cycle 1-3 ms long, over the budget
-#: of a 2 ms cycle (docs/realtime.md); 25 cost a tenth of that, and a write every 25 cycles.
+#: Cycles per message to the child: 50 ms of the loop, about 4 KB (a pipe holds 64 KB). Each
+#: cycle pickles its own values: a whole batch pickled on one cycle (250 cycles, 40 KB) made
+#: that cycle 1-3 ms long, over the budget of a 2 ms cycle.
 BATCH_CYCLES = 25
+_PROTOCOL = pickle.HIGHEST_PROTOCOL
 
 
 def pack(record: CycleRecord) -> tuple[Any, ...]:
@@ -102,12 +107,14 @@ def _serve(conn: Connection, parent_end: Connection | None, path: str, fast_appe
             conn.send(("ready", None))
             while True:
                 try:
-                    kind, payload = conn.recv()
+                    kind, payload, sizes = conn.recv()
                 except EOFError:
                     break  # the parent is gone: finish the file with what arrived
-                if kind == "cycles":
-                    for row in payload:
-                        recorder.write(unpack(row))
+                if kind == "cycles":  # the cycles' pickled rows, one after the other
+                    data, start = memoryview(payload), 0
+                    for end in sizes:
+                        recorder.write(unpack(pickle.loads(data[start:end])))
+                        start = end
                 elif kind == "metadata":
                     recorder.write_metadata(payload)
                 else:
@@ -157,7 +164,7 @@ class WriterProcess:
         self._process.start()
         child_end.close()
         self._conn: Connection | None = parent_end
-        self._batch: list[tuple[Any, ...]] = []
+        self._batch: list[bytes] = []
         try:
             ready = parent_end.poll(READY_TIMEOUT_S) and parent_end.recv()
         except (EOFError, OSError):
@@ -170,15 +177,15 @@ class WriterProcess:
             raise WriterProcessError(f"{path}: the recorder process failed: {note}")
 
     def write(self, record: CycleRecord) -> None:
-        """Queue one cycle; a full batch goes to the child."""
-        self._batch.append(pack(record))
+        """Queue one cycle (pickled now); a full batch goes to the child."""
+        self._batch.append(pickle.dumps(pack(record), _PROTOCOL))
         if len(self._batch) >= BATCH_CYCLES:
             self._flush()
 
     def write_metadata(self, metadata: Mapping[str, Any]) -> None:
         """Send metadata records (after the cycles queued before them)."""
         self._flush()
-        self._send(("metadata", dict(metadata)))
+        self._send(("metadata", dict(metadata), ()))
 
     def close(self) -> None:
         """Send what is queued, let the child finish the file and wait for it."""
@@ -186,7 +193,7 @@ class WriterProcess:
             return
         try:
             self._flush()
-            self._send(("close", None))
+            self._send(("close", None, ()))
             reply = self._conn.recv()
         except (EOFError, OSError, WriterProcessError) as exc:
             reply = ("error", self._exit_note(exc))
@@ -200,9 +207,10 @@ class WriterProcess:
     def _flush(self) -> None:
         if self._batch:
             batch, self._batch = self._batch, []
-            self._send(("cycles", batch))
+            ends = tuple(itertools.accumulate(map(len, batch)))  # where each row ends
+            self._send(("cycles", b"".join(batch), ends))
 
-    def _send(self, message: tuple[str, Any]) -> None:
+    def _send(self, message: tuple[str, Any, tuple[int, ...]]) -> None:
         assert self._conn is not None
         try:
             self._conn.send(message)

@@ -29,6 +29,7 @@ COMMANDS: tuple[str, ...] = (
     "view",
     "ur_emulator",
     "check_robot",
+    "bench",
 )
 
 

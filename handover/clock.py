@@ -7,7 +7,8 @@ the episode start), ``wait()`` (end this cycle, start the next), ``overruns`` an
 - :class:`SimClock` advances the episode time by exactly one period per ``wait()``
   (``t_s = cycles * period_s``, no float drift). With ``realtime=True`` it also paces itself
   to the wall clock through a :class:`DeadlineClock`, for watching an episode: the episode
-  time, and so every result, is the same either way.
+  time, and so every result, is the same either way, as long as the controller is not told of
+  ``overrun_cycles_max`` late cycles in a row (then it stops the arm safely).
 - :class:`DeadlineClock` keeps absolute ticks on the wall clock (``next_tick += period``,
   as upkie's rate limiter does), so a late cycle never shifts the grid of later ones. A
   ``wait()`` that finds its deadline already passed is an overrun: it is counted, the ticks
@@ -230,7 +231,8 @@ class SimClock:
 
     ``t_s`` is ``cycles * period_s``. With ``realtime=True`` each ``wait()`` also sleeps to
     an absolute wall-clock deadline (a :class:`DeadlineClock`), for watching; the episode
-    time does not depend on it, so results are identical with and without.
+    time does not depend on it, so results are identical with and without (unless late
+    cycles in a row make the controller stop the arm).
     """
 
     def __init__(self, period_s: float, *, realtime: bool = False) -> None:

@@ -36,7 +36,7 @@ from handover.config import SIM_CONFIGS, load_dataclass
 from handover.drive import CycleObserver, drive
 from handover.episode_files import finish_outputs, make_out_dir, open_recorder
 from handover.episode_tracker import EpisodeTracker
-from handover.loop import Compensator, HandoverLoop, rotation_from_rpy
+from handover.loop import Compensator, CycleProbe, HandoverLoop, rotation_from_rpy
 from handover.progress import Progress
 from handover.world.scenario import Scenario
 from handover.world.sim_world import build_sim_world
@@ -73,6 +73,9 @@ class EpisodeOptions:
     #: The caller owns it (closes it after the episode).
     viewer: Any = field(default=None, repr=False, compare=False)
 
+    #: Times the loop's stages (``handover bench``); None: the loop measures its total only.
+    probe: CycleProbe | None = field(default=None, repr=False, compare=False)
+
 
 def home_configuration(model: UR5eModel, rotation_base: np.ndarray) -> np.ndarray:
     """The joint configuration [rad] that puts the flange at :data:`HOME_POSITION_M` with the
@@ -93,7 +96,9 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
     rotation = rotation_from_rpy(scenario.handover.orientation_rpy)
     world = build_sim_world(scenario, model, home_configuration(model, rotation))
     sim = world.sim
-    loop = build_loop(sim, model, config, scenario.handover.position_m, rotation)
+    loop = build_loop(
+        sim, model, config, scenario.handover.position_m, rotation, probe=options.probe
+    )
     out_dir = make_out_dir(options.out_dir, scenario.name) if options.write else None
     recorder = open_recorder(out_dir)
     progress = Progress(options.stream if options.progress else None, scenario.name)
@@ -120,6 +125,8 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
         t_presented = world.phase_start.get("present")
         summary["t_presented"] = None if t_presented is None else round(t_presented, 4)
         summary["faults_injected"] = world.faults.injected
+        if options.realtime:  # paced by the wall clock: its overruns and slack
+            summary["clock"] = clock.stats().as_dict()
         summary["out_dir"] = str(out_dir) if out_dir is not None else None
         if recorder is not None:
             recorder.write_metadata(
@@ -157,6 +164,7 @@ def build_loop(
     home_position_m: tuple[float, float, float] = HOME_POSITION_M,
     compensator: Compensator | None = None,
     compensation: CompensationSettings | None = None,
+    probe: CycleProbe | None = None,
 ) -> HandoverLoop:
     """The controller stack (controller, shipped detector, Ruckig limits) on ``backend``.
     ``compensator``: where the contact wrench comes from (default: the wrist compensation
@@ -191,4 +199,5 @@ def build_loop(
         compensator=compensator,
         compensation=compensation,
         route_m=(home_position_m, handover_position_m),
+        probe=probe,
     )

@@ -6,7 +6,9 @@ show). What differs from the simulation: the backend is :class:`robot.ur_rtde.Ur
 paced by the controller's own 500 Hz RTDE stream (each cycle ends when the next package has
 arrived; ``pacing = "period"`` in ``[ur]`` paces it by an absolute-deadline clock instead),
 and an overrun (the stream moved on by two packages during one cycle) is reported to the
-controller, whose safety rules stop the arm and keep the object; there is no simulated
+controller: one late cycle is ridden out (the servo keeps its last target), and
+``overrun_cycles_max`` in a row take the safe stop (the arm brakes and holds, the object
+kept); there is no simulated
 person and no ground truth, so the outcome is the controller's own (``released`` once its
 verify step saw the load leave the sensor). The object is picked where the arm stands at
 start (home), and presented at the scenario's ``[handover]`` pose, so the same scenario
@@ -20,9 +22,10 @@ How an episode ends on the arm's side:
 
 - The arm's controller stopped it (protective stop, emergency stop, program stopped, power):
   the backend raises :class:`~robot.errors.RobotStopped`, and :func:`end_on_robot_stop` is the
-  one place that turns it into the episode's end: today a fault whose reason names the stop
-  (``fault_reason``, and ``robot_stop`` with its kind), the gripper never commanded again.
-  This is the hook for the chart's safe-stop path.
+  one place that turns it into the episode's end: the chart's safe stop
+  (:meth:`handover.loop.HandoverLoop.stop_on_arm`: the state ``stopped``, ``stop_reason``
+  naming the stop, ``robot_stop`` with its kind in the summary), nothing commanded again (the
+  arm holds where its controller stopped it, the gripper as it was).
 - The connection is lost (or the stream stale): a fault with the backend's error; the
   gripper is never commanded again.
 """
@@ -47,7 +50,7 @@ from handover.episode import build_loop, load_controller_config
 from handover.episode_files import finish_outputs, make_out_dir, open_recorder
 from handover.episode_tracker import EpisodeTracker
 from handover.errors import ConfigError, UserError
-from handover.loop import rotation_from_rpy
+from handover.loop import HandoverLoop, rotation_from_rpy
 from handover.progress import Progress
 from handover.world.scenario import Scenario, load_scenario
 from robot.errors import BackendError, RobotStopped
@@ -150,12 +153,10 @@ def check_scenario(robot_ip: str, scenario: str) -> str | None:
     return emulated
 
 
-def end_on_robot_stop(summary: dict[str, object], stop: RobotStopped) -> None:
-    """The episode ended because the arm's own controller stopped it (see the module
-    docstring): recorded as a fault naming the stop. The gripper is not commanded again."""
-    summary["outcome"] = "fault"
-    summary["fault_reason"] = f"robot stopped: {stop.reason}"
-    summary["robot_stop"] = {"kind": stop.kind, "reason": stop.reason}
+def end_on_robot_stop(loop: HandoverLoop, stop: RobotStopped) -> None:
+    """The episode ends because the arm's own controller stopped it (see the module
+    docstring): the chart's safe stop, naming it. Nothing is commanded to the arm again."""
+    loop.stop_on_arm(f"robot stopped: {stop.reason}")
 
 
 def run_real(args: argparse.Namespace) -> int:
@@ -219,6 +220,7 @@ def _run_connected(
             drive(loop, clock, scenario.time_limit_s, tracker, None, recorder, progress)
         except RobotStopped as exc:  # the arm's controller stopped it: the arm holds
             stopped = exc
+            end_on_robot_stop(loop, exc)
         except BackendError as exc:  # connection lost: the gripper is not commanded again
             lost = str(exc)
         finally:
@@ -233,7 +235,7 @@ def _run_connected(
     }
     summary.update(tracker.summary(loop, wall_s, wall_s))
     if stopped is not None:
-        end_on_robot_stop(summary, stopped)
+        summary["robot_stop"] = {"kind": stopped.kind, "reason": stopped.reason}
     elif lost is not None:
         summary["outcome"] = "fault"
         summary["fault_reason"] = f"backend: {lost}"
@@ -249,8 +251,10 @@ def _run_connected(
         why = ""
         if summary["outcome"] == "fault":
             why = f" ({summary['fault_reason']}; the gripper was not opened)"
+        elif summary.get("stop_reason") is not None:
+            why = f" (stopped: {summary['stop_reason']})"
         sys.stderr.write(
             f"{summary['outcome']}{why}: {stats['overruns']} overruns, median slack "
             f"{slack_txt}; summary in {out_dir}\n"
         )
-    return 0 if summary["outcome"] != "fault" else 1
+    return 0 if summary["outcome"] != "fault" and summary.get("stop_reason") is None else 1

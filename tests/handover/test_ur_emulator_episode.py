@@ -60,7 +60,7 @@ def test_the_cooperative_handover_is_released_through_ur_rtde(
     assert truth.release_latency_s is not None and 0.05 < truth.release_latency_s < 0.5
 
 
-def test_a_protective_stop_mid_episode_ends_it_with_the_gripper_closed(
+def test_a_protective_stop_mid_episode_is_the_safe_stop_with_the_gripper_closed(
     ur_emulator: Any, tmp_path: Path, ur_toml: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     stop = Injection("protective_stop", "grasp", 0.3)  # carrying the object
@@ -70,9 +70,9 @@ def test_a_protective_stop_mid_episode_ends_it_with_the_gripper_closed(
     assert "runs scenario 'cooperative', this run asks for 'heavy'" in capsys.readouterr().err
     code, summary = _demo(emulator, "cooperative", tmp_path / "run", ur_toml)
     assert code == 1
-    assert summary["outcome"] == "fault"
+    assert summary["outcome"] == "kept" and summary["final_state"] == "stopped"  # the safe stop
     assert summary["robot_stop"]["kind"] == "protective_stop"
-    assert "protective stop" in summary["fault_reason"]
+    assert "protective stop" in summary["stop_reason"]
     assert emulator.snapshot()["object_attached"]  # still in the fingers
     assert _gripper_commands(emulator) == [True]  # closed once to grasp, never opened
 

@@ -47,6 +47,7 @@ command stays closed and the arm brakes to a stop.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import deque
@@ -312,7 +313,9 @@ class HandoverLoop:
         self._grasp_n = 0
         self.grasp: GraspEstimate | None = None
         self.last_outputs: ControllerOutputs | None = None
-        self._last_inputs: ControllerInputs | None = None  # the last decision's (stop_on_arm)
+        # The last decision's inputs and reading (stop_on_arm).
+        self._last_inputs: ControllerInputs | None = None
+        self._last_read: tuple[RobotState, _Sensed] | None = None
 
     # -- the cycle -------------------------------------------------------------------------------
     def cycle(self, cycle_overrun: bool = False, truth: TruthSource | None = None) -> CycleRecord:
@@ -394,21 +397,28 @@ class HandoverLoop:
         from a signal handler or between cycles."""
         self.controller.request_stop(reason)
 
-    def stop_on_arm(self, reason: str) -> ControllerOutputs | None:
+    def stop_on_arm(self, reason: str) -> CycleRecord | None:
         """The arm's own controller has stopped it (a protective or emergency stop, a stopped
         program): the chart takes the safe stop for ``reason`` in one more decision, a period
-        after the last, on the last good reading, and nothing is commanded (the arm holds
+        after the last cycle, on that cycle's reading, and nothing is commanded (the arm holds
         where its controller stopped it; the gripper command stays as it was). Returns that
-        decision's outputs, or None when no cycle has run yet."""
-        inputs = self._last_inputs
-        if inputs is None:
+        decision's record (for the tracker and the log), or None when no cycle has run."""
+        inputs, last = self._last_inputs, self._last_read
+        if inputs is None or last is None:
             return None
+        state, sensed = last
+        t = inputs.t_s + self.backend.period_s
         self.controller.request_stop(reason)
-        outputs = self.controller.step(
-            inputs._replace(t_s=inputs.t_s + self.backend.period_s, events=(), cycle_overrun=False)
-        )
+        outputs = self.controller.step(inputs._replace(t_s=t, events=(), cycle_overrun=False))
         self.last_outputs = outputs
-        return outputs
+        return self._record(
+            dataclasses.replace(state, t_s=t),
+            sensed,
+            0.0,
+            0.0,
+            chart_state=self._note_state(outputs.state),
+            notes=[f"stopped by the arm's controller: {reason}"],
+        )
 
     def observe(self) -> CycleRecord:
         """A start-up cycle without the controller, to zero the sensor at rest: read,
@@ -557,6 +567,7 @@ class HandoverLoop:
             cycle_overrun=cycle_overrun,
         )
         self._last_inputs = inputs
+        self._last_read = (state, sensed)
         return self.controller.step(inputs)
 
     def _apply_sensing_requests(

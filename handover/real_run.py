@@ -39,6 +39,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -153,10 +154,16 @@ def check_scenario(robot_ip: str, scenario: str) -> str | None:
     return emulated
 
 
-def end_on_robot_stop(loop: HandoverLoop, stop: RobotStopped) -> None:
+def end_on_robot_stop(
+    loop: HandoverLoop, stop: RobotStopped, tracker: EpisodeTracker, recorder: Any
+) -> None:
     """The episode ends because the arm's own controller stopped it (see the module
-    docstring): the chart's safe stop, naming it. Nothing is commanded to the arm again."""
-    loop.stop_on_arm(f"robot stopped: {stop.reason}")
+    docstring): the chart's safe stop, naming it, tracked and logged like a cycle. Nothing
+    is commanded to the arm again."""
+    record = loop.stop_on_arm(f"robot stopped: {stop.reason}")
+    if record is not None and loop.last_outputs is not None:
+        tracker.update(record, loop.last_outputs.state)
+        recorder.write(record)
 
 
 def run_real(args: argparse.Namespace) -> int:
@@ -220,7 +227,7 @@ def _run_connected(
             drive(loop, clock, scenario.time_limit_s, tracker, None, recorder, progress)
         except RobotStopped as exc:  # the arm's controller stopped it: the arm holds
             stopped = exc
-            end_on_robot_stop(loop, exc)
+            end_on_robot_stop(loop, exc, tracker, recorder)
         except BackendError as exc:  # connection lost: the gripper is not commanded again
             lost = str(exc)
         finally:

@@ -67,7 +67,7 @@ def _run(
             c = compensator.update(s.q_rad, s.dq_rad_s, ddq, s.wrench_sensor)
             if learner is not None:
                 learner.add(s.q_rad, s.wrench_sensor, compensator.last_load_wrench)
-            forces.append(c.wrench_sensor[:3])
+            forces.append(c.wrench_contact_sensor[:3])
     return np.array(forces)
 
 
@@ -122,16 +122,18 @@ def test_learning_the_mounting_keeps_the_residual_continuous_and_models_the_turn
     zeros = np.zeros(6)
     expected, _ = compensator.load_wrench_sensor(q, zeros, zeros)
     turned = np.concatenate((mounting.T @ expected[:3], mounting.T @ expected[3:]))
-    before = compensator.update(q, zeros, zeros, turned).wrench_sensor
+    before = compensator.update(q, zeros, zeros, turned).wrench_contact_sensor
     compensator.set_mounting(mounting, q)
-    at_q = compensator.update(q, zeros, zeros, turned).wrench_sensor
+    at_q = compensator.update(q, zeros, zeros, turned).wrench_contact_sensor
     assert np.allclose(at_q, before, atol=1e-12)  # no jump where it was learned
     assert np.allclose(compensator.mounting, mounting)
     # Elsewhere the turned reading is explained too: only the bias is left, as at q.
     q2 = q + np.array([0.0, 0.3, -0.2, 0.5, 0.4, 0.0])
     expected2, _ = compensator.load_wrench_sensor(q2, zeros, zeros)
     turned2 = np.concatenate((mounting.T @ expected2[:3], mounting.T @ expected2[3:]))
-    assert np.allclose(compensator.update(q2, zeros, zeros, turned2).wrench_sensor, at_q, atol=1e-9)
+    assert np.allclose(
+        compensator.update(q2, zeros, zeros, turned2).wrench_contact_sensor, at_q, atol=1e-9
+    )
 
 
 def test_with_a_mounting_error_and_nothing_learned_other_poses_show_it() -> None:
@@ -146,7 +148,9 @@ def test_with_a_mounting_error_and_nothing_learned_other_poses_show_it() -> None
     sim.sync()
     compensator = WristCompensator(UR5eModel(), np.zeros(6), ROBOTIQ_2F85)
     s = sim.read()
-    residual = compensator.update(s.q_rad, s.dq_rad_s, np.zeros(6), s.wrench_sensor).wrench_sensor
+    residual = compensator.update(
+        s.q_rad, s.dq_rad_s, np.zeros(6), s.wrench_sensor
+    ).wrench_contact_sensor
     weight = ROBOTIQ_2F85.mass_kg * 9.81
     assert (
         0.5 * weight * math.radians(2.0)

@@ -127,7 +127,9 @@ def test_the_backend_reads_servos_and_closes_the_robotiq_gripper(ur_emulator: An
         # taken over (a tick or two after the first servo command), one 2 ms tick a command.
         assert min(np.diff(times)) > 0.0019
         assert np.allclose(np.diff(times[-40:]), 0.002)
-        assert emulator.snapshot()["target_q"][5] == pytest.approx(state.q_rad[5] + 0.05)
+        # The last target reaches the arm (within a tick or two of the emulator's relay).
+        goal = state.q_rad[5] + 0.05
+        assert _until(lambda: abs(emulator.snapshot()["target_q"][5] - goal) < 1e-6, arm, 50)
         with pytest.raises(BackendError, match="refusing a servo target"):
             arm.command_joints(state.q_rad + 0.5)  # a jump never reaches the arm
         arm.set_gripper(True)

@@ -86,6 +86,10 @@ class ControllerInputs(NamedTuple):
     ``events``: the detector's gesture events new this cycle, in order; ``active_gesture``:
     its current state. ``expected_mass_kg``: the identified payload mass, or None to learn it
     at acquire. ``cycle_overrun``: the previous cycle missed its deadline.
+    ``motion_explained_n`` [N]: the contact force the arm's motion explains now (the
+    detector's :attr:`~perception.detector.GestureDetector.explained_n`; 0 on a still arm or
+    without motion state): a contact onset pauses a motion only once the contact force
+    exceeds it.
     """
 
     t_s: float
@@ -100,6 +104,7 @@ class ControllerInputs(NamedTuple):
     active_gesture: Gesture = Gesture.NO_CONTACT
     expected_mass_kg: float | None = None
     cycle_overrun: bool = False
+    motion_explained_n: float = 0.0
 
 
 class ControllerOutputs(NamedTuple):
@@ -179,6 +184,9 @@ class HandoverController:
         self._started = False
         self._last_contact_s = -math.inf
         self._force_above_bump = False
+        #: A new contact's onset not yet taken for a bump: its force is still within what the
+        #: arm's motion explains.
+        self._onset_unexplained = False
         self._gesture_contact = False
         self._tap_peak_xy: np.ndarray | None = None
         self._acquire_since_s: float | None = None
@@ -306,11 +314,19 @@ class HandoverController:
         for event in inp.events:
             self._gesture_event(event, inp, force, t)
 
+        contact = inp.active_gesture.is_contact
         above = force_norm >= self.config.bump.force_n
+        if self._onset_unexplained:
+            if not contact:
+                self._onset_unexplained = False  # ended within what the motion explains
+            elif force_norm >= inp.motion_explained_n and not above:
+                self._onset_unexplained = False
+                self._send("bump", t)
+            elif above:
+                self._onset_unexplained = False  # the force rule below sends it
         if above and not self._force_above_bump:
             self._send("bump", t)
         self._force_above_bump = above
-        contact = inp.active_gesture.is_contact
         if self._gesture_contact and not contact:
             self._send("contact_ended", t)
         self._gesture_contact = contact
@@ -330,7 +346,12 @@ class HandoverController:
         gesture = event.gesture
         if event.kind == "onset":
             if gesture.is_contact and not event.revision:
-                self._send("bump", t)  # a new contact, not a revised guess of the same one
+                # A new contact, not a revised guess of the same one: a bump, once its force is
+                # more than the moving arm's residual explains (a still arm: now).
+                if math.hypot(force[0], force[1], force[2]) >= inp.motion_explained_n:
+                    self._send("bump", t)
+                else:
+                    self._onset_unexplained = True
             name = _ONSET_EVENTS.get(gesture)
             if name is not None:
                 self._send(name, t)

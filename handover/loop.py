@@ -316,6 +316,9 @@ class HandoverLoop:
         # The last decision's inputs and reading (stop_on_arm).
         self._last_inputs: ControllerInputs | None = None
         self._last_read: tuple[RobotState, _Sensed] | None = None
+        #: The motion state handed to the detector on the last detecting cycle (4 floats,
+        #: perception.motion.MOTION_COLUMNS), or None.
+        self.last_motion: list[float] | None = None
 
     # -- the cycle -------------------------------------------------------------------------------
     def cycle(self, cycle_overrun: bool = False, truth: TruthSource | None = None) -> CycleRecord:
@@ -538,7 +541,12 @@ class HandoverLoop:
         """Push the contact force; return the events and, on a classifier hop, the
         probabilities."""
         window_before = self.detector.last_window_t_s
-        events = self.detector.push(t, contact_sensor[:3])
+        # The motion state the compensation used (inertial force, flange speed): what the
+        # moving arm's residual follows. Only a WristCompensator knows it.
+        learning = self._learning
+        motion = None if learning is None else learning.motion_state()
+        self.last_motion = motion
+        events = self.detector.push(t, contact_sensor[:3], motion)
         if self.detector.last_window_t_s == window_before:
             return events, None
         p = self.detector.last_probabilities
@@ -565,6 +573,7 @@ class HandoverLoop:
             events=events,
             active_gesture=self.detector.current,
             cycle_overrun=cycle_overrun,
+            motion_explained_n=self.detector.explained_n,
         )
         self._last_inputs = inputs
         self._last_read = (state, sensed)

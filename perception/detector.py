@@ -34,6 +34,7 @@ import numpy as np
 
 from perception.errors import ParameterError, PerceptionError
 from perception.gestures import LABELS, Gesture, GestureEvent
+from perception.motion import MotionResidual, MotionResidualConfig
 
 _CONTACT_KINDS = (Gesture.TAP, Gesture.TOUCH, Gesture.GRAB, Gesture.SLIP)
 _SUSTAINED = (Gesture.TOUCH, Gesture.GRAB, Gesture.SLIP)
@@ -94,6 +95,7 @@ class DetectorConfig:
     stale_p: float = 0.8  # gate on, but p(no_contact) >= this ...
     stale_s: float = 0.2  # ... for this long: the baseline moved; end the contact, re-zero
     rezero_s: float = 0.1  # a re-zero's new baseline: the mean of this much of the last samples
+    motion_off_share: float = 0.7  # the off threshold's share of the motion-explained force
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -112,6 +114,7 @@ class DetectorConfig:
             "net_release_p",
             "stale_p",
             "release_fraction",
+            "motion_off_share",
         ):
             if getattr(self, name) > 1.0:
                 raise ParameterError(name, getattr(self, name), "is a probability, <= 1")
@@ -127,7 +130,11 @@ class GestureDetector:
     """
 
     def __init__(
-        self, model: WindowClassifier, config: DetectorConfig | None = None, **overrides: float
+        self,
+        model: WindowClassifier,
+        config: DetectorConfig | None = None,
+        motion_config: MotionResidualConfig | None = None,
+        **overrides: float,
     ) -> None:
         base = config if config is not None else DetectorConfig()
         if overrides:
@@ -149,6 +156,7 @@ class GestureDetector:
         self._buf = np.zeros((self._w, self._c), dtype=np.float32)  # ring buffer, as pushed
         self._window = np.zeros((self._w, self._c), dtype=np.float32)  # what the network sees
         self._predict_window = getattr(model, "predict_window", None)
+        self.motion = MotionResidual(motion_config, self._dt_s)
         self.reset()
 
     @classmethod
@@ -212,6 +220,9 @@ class GestureDetector:
         self.last_window_t_s = math.nan
         self.n_windows = 0
         self.gate_magnitude_n = 0.0
+        self.motion.reset()
+        #: The force [N] the arm's motion explains (0 without motion state, or still).
+        self.explained_n = 0.0
 
     @property
     def in_contact(self) -> bool:
@@ -224,12 +235,25 @@ class GestureDetector:
 
     # -- the per-sample path ---------------------------------------------------------------------
 
-    def push(self, t_s: float, force_sensor_n: np.ndarray) -> tuple[GestureEvent, ...]:
+    def push(
+        self, t_s: float, force_sensor_n: np.ndarray, motion: np.ndarray | None = None
+    ) -> tuple[GestureEvent, ...]:
         """Add one sample at ``t_s`` [s]: 3 forces [N], or a 6-vector wrench [N, Nm] (a model
         of force only uses its forces; a model of force and torque needs all 6).
 
+        ``motion``: the robot's motion state at this sample, 4 floats in
+        :data:`perception.motion.MOTION_COLUMNS` order (inertial force [N], sensor frame; flange
+        speed [m/s]), or None (unknown: the still-arm behaviour). The contact gate's
+        thresholds then rise by the force the motion explains (:attr:`explained_n`), and a
+        moving arm's contact needs the gate (docs/detector.md, "A moving arm").
+
         Returns the events this sample caused, in order (empty most of the time).
         """
+        if motion is not None:
+            mv = motion.tolist() if isinstance(motion, np.ndarray) else list(motion)
+            if len(mv) != 4 or not math.isfinite(mv[0] + mv[1] + mv[2] + mv[3]):
+                raise DetectorInputError(f"motion must be 4 finite floats at t = {t_s} s: {mv}")
+            self.explained_n = self.motion.update(mv[0], mv[1], mv[2], mv[3])
         f = np.asarray(force_sensor_n, dtype=np.float64).reshape(-1)
         if f.shape[0] not in (3, 6) or f.shape[0] < self._c:
             raise DetectorInputError(
@@ -287,7 +311,7 @@ class GestureDetector:
             self._peak_n = m
         cfg = self.config
         if not self._gate:
-            if not self.in_contact and m < self._off_n:
+            if not self.in_contact and m < self._off_n + cfg.motion_off_share * self.explained_n:
                 b = self._a_base
                 base[0] += b * dx
                 base[1] += b * dy
@@ -301,12 +325,14 @@ class GestureDetector:
                 rms = math.sqrt(self._noise_ms)
                 self._on_n = max(cfg.contact_on_n, cfg.noise_k_on * rms)
                 self._off_n = max(cfg.contact_off_n, cfg.noise_k_off * rms)
-            self._above = self._above + 1 if m > self._on_n else 0
+            on_n = self._on_n + self.explained_n  # a moving arm: above what the motion explains
+            self._above = self._above + 1 if m > on_n else 0
             if self._above >= cfg.gate_on_samples:
                 self._gate, self._below, self._gate_off_since = True, 0, None
                 return True
         else:
-            self._below = self._below + 1 if m < self._off_n else 0
+            off_n = self._off_n + cfg.motion_off_share * self.explained_n
+            self._below = self._below + 1 if m < off_n else 0
             if self._below >= self._off_hold:
                 self._gate, self._above, self._gate_off_since = False, 0, t_s
         return False
@@ -413,7 +439,9 @@ class GestureDetector:
         if not self.in_contact:
             # A contact the gate did not see (net force cancelled): the network alone opens it.
             contact_p = 1.0 - p[_IDX[Gesture.NO_CONTACT]]
-            full = self._n >= self._w
+            # On a moving arm only above what the motion explains: its residual is what the
+            # network takes for a grab whose finger forces cancel.
+            full = self._n >= self._w and self.gate_magnitude_n >= self.explained_n
             self._net_streak = self._net_streak + 1 if full and contact_p >= cfg.net_onset_p else 0
             if self._net_streak >= cfg.net_onset_hops:
                 self._net_streak = 0

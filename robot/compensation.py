@@ -43,7 +43,7 @@ import pinocchio as pin
 from scipy import signal
 
 from robot.errors import ParameterError
-from robot.model import InertialParams, UR5eModel
+from robot.model import GRAVITY_M_S2, InertialParams, UR5eModel
 from robot.route_map import RouteMap
 
 _ZERO6 = np.zeros(6)
@@ -259,6 +259,22 @@ class WristCompensator:
         force = contact[:3]
         f = force.tolist()
         return ContactWrench(contact, rotation.dot(force), math.hypot(f[0], f[1], f[2]), rotation)
+
+    def motion_state(self) -> list[float]:
+        """After :meth:`update`: ``[fx, fy, fz, speed]``, the inertial force [N] (sensor frame)
+        its load model subtracted beyond the load's weight (mass times the sensor's
+        acceleration) and the sensor's linear speed [m/s]: the motion state the detector reads
+        (plain floats)."""
+        w = self.last_load_wrench.tolist()
+        r = self.rotation_base_sensor
+        weight = self._load.mass_kg * GRAVITY_M_S2
+        fx = w[0] - weight * float(r[2, 0])
+        fy = w[1] - weight * float(r[2, 1])
+        fz = w[2] - weight * float(r[2, 2])
+        if not self.settings.inertial_term:
+            return [0.0, 0.0, 0.0, 0.0]
+        v = pin.getFrameVelocity(self._model, self._data, self._fid).linear.tolist()
+        return [fx, fy, fz, math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])]
 
     def rezero(self) -> np.ndarray:
         """Fold the mean residual of the recent window into the bias; return the change (6,).

@@ -226,9 +226,12 @@ class NobodyTouching:
     current = Gesture.NO_CONTACT
     last_window_t_s = 0.0
     last_probabilities = None
+    explained_n = 0.0
 
-    def push(self, t_s: float, force_sensor_n: np.ndarray) -> tuple[()]:
-        del t_s, force_sensor_n
+    def push(
+        self, t_s: float, force_sensor_n: np.ndarray, motion: list[float] | None = None
+    ) -> tuple[()]:
+        del t_s, force_sensor_n, motion
         return ()
 
     def reset(self, baseline_n: tuple[float, float, float] | None = None) -> None:

@@ -28,6 +28,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from behaviors.bump_rule import BumpRule
 from behaviors.chart import HandoverChart
 from behaviors.commands import LoadChange, MotionCommand, Outcome, Stop
 from behaviors.config import ControllerConfig
@@ -183,10 +184,7 @@ class HandoverController:
         self._entered_step = 0
         self._started = False
         self._last_contact_s = -math.inf
-        self._force_above_bump = False
-        #: A new contact's onset not yet taken for a bump: its force is still within what the
-        #: arm's motion explains.
-        self._onset_unexplained = False
+        self._bumps = BumpRule(config.bump.force_n)
         self._gesture_contact = False
         self._tap_peak_xy: np.ndarray | None = None
         self._acquire_since_s: float | None = None
@@ -315,18 +313,8 @@ class HandoverController:
             self._gesture_event(event, inp, force, t)
 
         contact = inp.active_gesture.is_contact
-        above = force_norm >= self.config.bump.force_n
-        if self._onset_unexplained:
-            if not contact:
-                self._onset_unexplained = False  # ended within what the motion explains
-            elif force_norm >= inp.motion_explained_n and not above:
-                self._onset_unexplained = False
-                self._send("bump", t)
-            elif above:
-                self._onset_unexplained = False  # the force rule below sends it
-        if above and not self._force_above_bump:
+        if self._bumps.step(force_norm, contact, inp.motion_explained_n):
             self._send("bump", t)
-        self._force_above_bump = above
         if self._gesture_contact and not contact:
             self._send("contact_ended", t)
         self._gesture_contact = contact
@@ -348,10 +336,9 @@ class HandoverController:
             if gesture.is_contact and not event.revision:
                 # A new contact, not a revised guess of the same one: a bump, once its force is
                 # more than the moving arm's residual explains (a still arm: now).
-                if math.hypot(force[0], force[1], force[2]) >= inp.motion_explained_n:
+                force_norm = math.hypot(force[0], force[1], force[2])
+                if self._bumps.onset(force_norm, inp.motion_explained_n):
                     self._send("bump", t)
-                else:
-                    self._onset_unexplained = True
             name = _ONSET_EVENTS.get(gesture)
             if name is not None:
                 self._send(name, t)

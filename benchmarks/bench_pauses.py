@@ -36,12 +36,12 @@ def run_taker(args: tuple[int, int]) -> dict[str, Any]:
         if record.chart_state in PAUSED:
             truth = record.truth or {}
             actions = truth.get("actions", ())
-            pauses.append({"t_s": record.t_s, "state": record.chart_state.value, "actions": actions})
+            pauses.append(
+                {"t_s": record.t_s, "state": record.chart_state.value, "actions": actions}
+            )
         return False
 
-    summary = run_episode(
-        scenario, EpisodeOptions(write=False, progress=False, observer=observe)
-    )
+    summary = run_episode(scenario, EpisodeOptions(write=False, progress=False, observer=observe))
     return {
         "index": index,
         "outcome": summary["outcome"],

@@ -153,10 +153,20 @@ def record_moving_arm(
     rest(round(0.25 / period_s))
     compensator.rezero()
 
-    trajectory = JointTrajectory(sim.read().q_rad, limits, dt_s=period_s,
-                                 q_min_rad=model.q_min_rad, q_max_rad=model.q_max_rad)
-    plan = [("rest", REST_BETWEEN_S, None), ("move", 0.0, q_goal),
-            ("rest", REST_BETWEEN_S, None), ("move", 0.0, q_home), ("rest", REST_END_S, None)]
+    trajectory = JointTrajectory(
+        sim.read().q_rad,
+        limits,
+        dt_s=period_s,
+        q_min_rad=model.q_min_rad,
+        q_max_rad=model.q_max_rad,
+    )
+    plan = [
+        ("rest", REST_BETWEEN_S, None),
+        ("move", 0.0, q_goal),
+        ("rest", REST_BETWEEN_S, None),
+        ("move", 0.0, q_home),
+        ("rest", REST_END_S, None),
+    ]
     rows_w: list[np.ndarray] = []
     rows_m: list[list[float]] = []
     rows_true: list[list[float]] = []
@@ -197,8 +207,9 @@ def record_moving_arm(
             sim.sync()
             state = sim.read()
             ddq = accel.update(state.dq_rad_s)
-            c = compensator.update(state.q_rad, state.dq_rad_s, ddq, state.wrench_sensor,
-                                   contact_free=free)
+            c = compensator.update(
+                state.q_rad, state.dq_rad_s, ddq, state.wrench_sensor, contact_free=free
+            )
             motion = compensator.motion_state()
             free = label == 0 and not forces  # the detector's view, idealised: the truth
             rows_w.append(c.wrench_contact_sensor.copy())
@@ -209,8 +220,9 @@ def record_moving_arm(
             labels.append(label)
     del t0
     n = len(rows_w)
-    applied = [(a.gesture, a.start_s + a.trace.onset_s, a.start_s + a.trace.offset_s)
-               for a in touches]
+    applied = [
+        (a.gesture, a.start_s + a.trace.onset_s, a.start_s + a.trace.offset_s) for a in touches
+    ]
     assert len(MOTION_COLUMNS) == 4
     return MovingArmRecording(
         t_s=np.arange(n) * period_s,

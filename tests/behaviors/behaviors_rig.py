@@ -125,13 +125,19 @@ class Rig:
         """Every chart event sent so far, in order."""
         return [e for out in self.outputs for e in out.events_sent]
 
-    def onset(self, gesture: Gesture, revision: bool = False) -> ControllerOutputs:
+    def onset(
+        self, gesture: Gesture, revision: bool = False, **overrides: Any
+    ) -> ControllerOutputs:
         self.active = gesture
-        return self.step([GestureEvent(self.t_s, "onset", gesture, revision=revision)])
+        event = GestureEvent(self.t_s, "onset", gesture, revision=revision)
+        return self.step([event], **overrides)
 
-    def offset(self, gesture: Gesture, revision: bool = False) -> ControllerOutputs:
+    def offset(
+        self, gesture: Gesture, revision: bool = False, **overrides: Any
+    ) -> ControllerOutputs:
         self.active = Gesture.NO_CONTACT
-        return self.step([GestureEvent(self.t_s, "offset", gesture, revision=revision)])
+        event = GestureEvent(self.t_s, "offset", gesture, revision=revision)
+        return self.step([event], **overrides)
 
     def revise(self, old: Gesture, new: Gesture) -> ControllerOutputs:
         """The detector revises ``old`` into ``new``: offset and onset at the same time."""

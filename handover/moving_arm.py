@@ -4,16 +4,18 @@ moving arm.
 
 :func:`record_moving_arm` runs the simulated arm (``sim_configs/sensor.toml``'s error model,
 drawn from the seed) through one transport (home to a shipped scenario's handover pose) and
-one retreat (back home), carrying the scenario's object both ways, at the controller's joint
-speed limits, with short rests at each end. Each cycle's reading goes through the loop's own
-compensation stages: joint accelerations from :class:`robot.compensation.JointAccelerationEstimator`,
-the wrist compensation with the nominal gripper plus the object identified at rest
-(:func:`handover.loop.grasped_object_from_residual`), the bias re-zeroed at rest, drift tracked
-while nobody touches. The result holds, per 500 Hz sample, the compensated contact wrench (sensor
-frame), the motion state the loop hands the detector (:data:`perception.motion.MOTION_COLUMNS`:
-the inertial force the compensation subtracted and the flange's speed) and the truth: which
-gesture a person applies (``touches``: gestures from perception's touch generator, or bumps,
-applied through the simulator at given times) and the true contact force.
+one retreat (back home), carrying the object both ways, at the controller's joint speed
+limits, with short rests at each end. Each cycle's reading goes through the loop's own
+compensation stages: joint accelerations from
+:class:`robot.compensation.JointAccelerationEstimator`, the wrist compensation with the
+nominal gripper plus the object identified at rest
+(:func:`handover.loop.grasped_object_from_residual`), the bias re-zeroed at rest, drift
+tracked while nobody touches (from the truth: the detector's view when it is right). The
+result holds, per 500 Hz sample, the compensated contact wrench (sensor frame), the motion
+state the loop hands the detector (:data:`perception.motion.MOTION_COLUMNS`: the inertial
+force the compensation subtracted and the flange's speed) and the truth: which gesture a
+person applies (``touches``: gestures from perception's touch generator, or bumps, applied
+through the simulator at given times) and the true contact force.
 
 Nothing here is seen by the controller in an episode: it is offline data (``handover train``,
 ``benchmarks/bench_moving_detector.py``) made with the same code the loop runs.

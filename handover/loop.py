@@ -130,6 +130,12 @@ class Compensator(Protocol):
 
     def set_load(self, load: InertialParams) -> None: ...
 
+    def motion_state(self) -> list[float] | None:
+        """After :meth:`update`: the motion state the detector reads with the contact wrench
+        (perception.motion.MOTION_COLUMNS: inertial force [N], sensor frame; flange speed
+        [m/s]), or None when unknown."""
+        ...
+
 
 class CycleProbe(Protocol):
     """Times a cycle's stages (``handover bench``; :class:`handover.bench.StageProbe`).
@@ -340,6 +346,7 @@ class HandoverLoop:
         events: tuple[GestureEvent, ...] = ()
         probabilities: dict[str, float] | None = None
         requests, self._requests = self._requests, None
+        self.last_motion = None
         try:
             if requests is not None:  # the last decision's: before this reading is compensated
                 self._apply_sensing_requests(*requests)
@@ -385,6 +392,7 @@ class HandoverLoop:
             events=events,
             gate=outputs.gate.as_dict() if outputs.gate is not None else None,
             truth=truth(t) if truth is not None else None,
+            motion=self.last_motion,
         )
         if probe is not None:
             probe.mark("record")
@@ -542,9 +550,8 @@ class HandoverLoop:
         probabilities."""
         window_before = self.detector.last_window_t_s
         # The motion state the compensation used (inertial force, flange speed): what the
-        # moving arm's residual follows. Only a WristCompensator knows it.
-        learning = self._learning
-        motion = None if learning is None else learning.motion_state()
+        # moving arm's residual follows.
+        motion = self.compensator.motion_state()
         self.last_motion = motion
         events = self.detector.push(t, contact_sensor[:3], motion)
         if self.detector.last_window_t_s == window_before:

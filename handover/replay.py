@@ -84,6 +84,13 @@ class RecordedContact:
     ) -> None:
         self._wrench = log.wrench_contact_sensor
         self._backend = backend
+        #: The recorded motion state by cycle index (cycles the detector read).
+        index = {t: i for i, t in enumerate(log.t_s.tolist())}
+        self._motion: dict[int, list[float]] = {
+            index[t]: row
+            for t, row in zip(log.motion_t_s.tolist(), log.motion.tolist(), strict=True)
+            if t in index
+        }
         self._poses = poses
         #: The sensor's pose (base frame) of the cycle last handed out, as the compensator's.
         self.rotation_base_sensor, self.sensor_position_base_m = poses[0]
@@ -104,6 +111,10 @@ class RecordedContact:
 
     def rezero(self) -> np.ndarray:
         return np.zeros(6)  # the recorded contact is already zeroed
+
+    def motion_state(self) -> list[float] | None:
+        """The motion state recorded with this cycle (None where none was)."""
+        return self._motion.get(min(self._backend.index, len(self._wrench) - 1))
 
     def set_load(self, load: InertialParams) -> None:
         del load  # the recorded contact was compensated with the recorded loads

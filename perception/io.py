@@ -1,8 +1,10 @@
 """Reading and writing recordings: CSV, UR RTDE logs, MCAP.
 
 CSV recordings (:func:`read_csv`, :func:`write_csv`): a header row, then one row per sample
-with columns ``t`` [s], ``fx, fy, fz`` [N] and optionally ``tx, ty, tz`` [Nm] (sensor frame)
-and ``label`` (one of :data:`perception.gestures.LABELS`, or its index). Any column order;
+with columns ``t`` [s], ``fx, fy, fz`` [N] and optionally ``tx, ty, tz`` [Nm] (sensor frame),
+``label`` (one of :data:`perception.gestures.LABELS`, or its index) and the robot's motion
+state ``inertial_fx, inertial_fy, inertial_fz`` [N] (sensor frame), ``flange_speed`` [m/s]
+(:data:`perception.motion.MOTION_COLUMNS`, all four or none). Any column order;
 other columns are ignored. Time must increase; a rate other than 500 Hz or jittered time
 stamps are resampled to 500 Hz (linear for the wrench, previous sample for labels).
 
@@ -28,6 +30,7 @@ import numpy as np
 from perception.errors import RecordingError
 from perception.gestures import LABELS
 from perception.mcap_recording import read_mcap, write_mcap
+from perception.motion import MOTION_COLUMNS
 from perception.recording import UNLABELLED, Recording, events_from_labels
 
 FS_HZ = 500.0
@@ -170,11 +173,18 @@ def read_csv(path: str | Path, subject_id: int = -1) -> Recording:
         raise RecordingError(str(p), "torque columns come as tx, ty, tz together", 1, missing)
     if not rows:
         raise RecordingError(str(p), "no data rows", 2)
+    motion_cols = [_column(header, (name,)) for name in MOTION_COLUMNS]
+    if any(c is not None for c in motion_cols) and not all(c is not None for c in motion_cols):
+        missing = MOTION_COLUMNS[[c is None for c in motion_cols].index(True)]
+        raise RecordingError(str(p), "motion columns come as all four together", 1, missing)
     cols = force_cols + [c for c in torque_cols if c is not None]
     values = _numbers(p, header, rows, cols)
     wrench = np.zeros((len(rows), 6))
     wrench[:, : values.shape[1]] = values
-    return _recording(p, header, rows, t_col, wrench, subject_id, "csv", "sensor")
+    if motion_cols[0] is None:
+        return _recording(p, header, rows, t_col, wrench, subject_id, "csv", "sensor")
+    motion = _numbers(p, header, rows, [c for c in motion_cols if c is not None])
+    return _recording(p, header, rows, t_col, wrench, subject_id, "csv", "sensor", motion)
 
 
 def _recording(
@@ -186,8 +196,10 @@ def _recording(
     subject_id: int,
     source: str,
     frame: str,
+    motion: np.ndarray | None = None,
 ) -> Recording:
-    """The checked time column, the optional labels, resampled to 500 Hz, as a Recording."""
+    """The checked time column, the optional labels, resampled to 500 Hz, as a Recording
+    (with ``motion``, (N, 4), resampled alike, if given)."""
     t_s = _numbers(p, header, rows, [t_col])[:, 0]
     _check_time(p, t_s, rows, header[t_col])
     label_col = _column(header, ("label",))
@@ -196,9 +208,14 @@ def _recording(
         if label_col is None
         else _labels(p, header, rows, label_col)
     )
-    t_s, wrench, labels = resample(t_s, wrench, labels)
+    both = wrench if motion is None else np.hstack((wrench, motion))
+    t_s, both, labels = resample(t_s, both, labels)
     events = events_from_labels(t_s, labels) if label_col is not None else ()
-    return Recording(t_s, wrench, labels, events, subject_id, None, source, frame, p.stem)
+    wrench = np.ascontiguousarray(both[:, :6])
+    moved = None if motion is None else np.ascontiguousarray(both[:, 6:])
+    return Recording(
+        t_s, wrench, labels, events, subject_id, None, source, frame, p.stem, motion=moved
+    )
 
 
 def write_csv(path: str | Path, recording: Recording) -> None:
@@ -208,10 +225,16 @@ def write_csv(path: str | Path, recording: Recording) -> None:
     """
     p = Path(path)
     labelled = recording.is_labelled
-    header = ["t", *FORCE_COLUMNS, *TORQUE_COLUMNS] + (["label"] if labelled else [])
+    motion = recording.motion
+    header = ["t", *FORCE_COLUMNS, *TORQUE_COLUMNS]
+    header += [*MOTION_COLUMNS] if motion is not None else []
+    header += ["label"] if labelled else []
     lines = [",".join(header)]
     t_list = recording.t_s.tolist()
-    w_list = recording.wrench_sensor.tolist()
+    rows = (
+        recording.wrench_sensor if motion is None else np.hstack((recording.wrench_sensor, motion))
+    )
+    w_list = rows.tolist()
     names = [LABELS[i] for i in recording.labels.tolist()] if labelled else None
     for i, (t, w) in enumerate(zip(t_list, w_list, strict=True)):
         row = ",".join(map(repr, [t, *w]))

@@ -42,6 +42,9 @@ class Recording:
     frame: str = "sensor"
     name: str = ""
     fs_hz: float = field(default=500.0)
+    #: ``(N, 4)`` the robot's motion state per sample (:data:`perception.motion.MOTION_COLUMNS`:
+    #: inertial force [N], sensor frame; flange speed [m/s]), or None: forces only.
+    motion: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = self.t_s.shape[0]
@@ -59,8 +62,12 @@ class Recording:
             raise ParameterError("labels", "out of range", f"indices in [-1, {len(LABELS) - 1}]")
         if self.frame not in ("sensor", "base"):
             raise ParameterError("frame", self.frame, "must be 'sensor' or 'base'")
+        if self.motion is not None and self.motion.shape != (n, 4):
+            raise ParameterError("motion", self.motion.shape, f"expected ({n}, 4)")
         for arr in (self.t_s, self.wrench_sensor, self.labels):
             arr.setflags(write=False)
+        if self.motion is not None:
+            self.motion.setflags(write=False)
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])

@@ -19,6 +19,10 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from perception.recording import Recording
 
 NAME = "classify"
 HELP = "run the gesture detector over a recording and print its onset/offset events"
@@ -41,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     from perception.models.detector_model import DetectorModel, load_default_detector_model
 
     model = load_default_detector_model() if args.model is None else DetectorModel.load(args.model)
-    recording = read_recording(args.input)
+    recording = _episode_recording(args.input) or read_recording(args.input)
     if recording.frame != "sensor":
         sys.stderr.write(
             f"handover classify: note: {args.input} holds {recording.source} in the "
@@ -51,8 +55,10 @@ def run(args: argparse.Namespace) -> int:
     windows: list[dict[str, object]] = []
     events: list[dict[str, object]] = []
     n_windows = 0
-    for t_s, wrench in zip(recording.t_s.tolist(), recording.wrench_sensor, strict=True):
-        for e in detector.push(t_s, wrench):
+    motion = recording.motion  # None: forces only, the still arm's behaviour
+    samples = zip(recording.t_s.tolist(), recording.wrench_sensor, strict=True)
+    for i, (t_s, wrench) in enumerate(samples):
+        for e in detector.push(t_s, wrench, None if motion is None else motion[i]):
             events.append(
                 {
                     "t": round(e.t_s, 6),
@@ -85,3 +91,37 @@ def run(args: argparse.Namespace) -> int:
             f"p={row['confidence']:.2f}{flag}"
         )
     return 0
+
+
+def _episode_recording(path: Path) -> Recording | None:
+    """An episode log (``handover demo``'s ``episode.mcap``) as a recording: the contact
+    wrench of the cycles the detector read (``/wrench/contact`` with ``/detector/motion``),
+    or None when ``path`` is no episode log (another recording format)."""
+    import numpy as np
+
+    from handover.errors import EpisodeFileError
+    from handover.record.reader import read_episode
+    from perception.recording import UNLABELLED, Recording
+
+    if path.suffix.lower() != ".mcap":
+        return None
+    try:
+        log = read_episode(path)
+    except EpisodeFileError:
+        return None
+    keep = np.isin(log.t_s, log.motion_t_s)
+    if keep.sum() < 2:  # a log without motion state: every finite cycle, forces only
+        keep = np.all(np.isfinite(log.wrench_contact_sensor), axis=1)
+        motion = None
+    else:
+        motion = log.motion[np.isin(log.motion_t_s, log.t_s[keep])]
+    t_s = log.t_s[keep]
+    return Recording(
+        t_s=t_s,
+        wrench_sensor=log.wrench_contact_sensor[keep],
+        labels=np.full(t_s.shape[0], UNLABELLED, dtype=np.int64),
+        source="episode",
+        frame="sensor",
+        name=path.stem,
+        motion=motion,
+    )

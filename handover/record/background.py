@@ -62,6 +62,7 @@ def pack(record: CycleRecord) -> tuple[Any, ...]:
         record.truth,
         record.notes,
         record.compute_cpu_us,
+        record.motion,
     )
 
 
@@ -70,7 +71,7 @@ def unpack(row: tuple[Any, ...]) -> CycleRecord:
     (t_s, q, dq, q_cmd, raw, contact, base, held, gripper, opening, cmd_closed, compute_us) = row[
         :12
     ]
-    chart_state, probabilities, events, gate, truth, notes, compute_cpu_us = row[12:]
+    chart_state, probabilities, events, gate, truth, notes, compute_cpu_us, motion = row[12:]
     return CycleRecord(
         t_s=t_s,
         q_rad=np.array(q),
@@ -91,6 +92,7 @@ def unpack(row: tuple[Any, ...]) -> CycleRecord:
         truth=truth,
         notes=notes,
         compute_cpu_us=compute_cpu_us,
+        motion=motion,
     )
 
 

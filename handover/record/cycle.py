@@ -39,4 +39,6 @@ class CycleRecord:
     gate: dict[str, Any] | None = None  # release-gate inputs and verdict, while engaged
     truth: dict[str, Any] | None = None  # simulation only: the person's actions and grip
     notes: list[str] = field(default_factory=list)  # controller log lines of this cycle
+    #: The motion state the detector received (perception.motion.MOTION_COLUMNS), or None.
+    motion: list[float] | None = None
     compute_cpu_us: float = 0.0  # the same on the thread's CPU clock (excludes preemption)

@@ -67,6 +67,10 @@ class EpisodeLog:
     truth: list[tuple[float, dict[str, Any]]]
     notes: list[tuple[float, str]]
     metadata: dict[str, Any] = field(default_factory=dict)
+    #: The motion state the detector received (/detector/motion): times [s] and (n, 4) rows
+    #: in perception.motion.MOTION_COLUMNS order (inertial force [N], flange speed [m/s]).
+    motion_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    motion: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
     @property
     def state_names(self) -> list[str]:
@@ -178,6 +182,11 @@ def _assemble(
         truth=[(t, _without_stamp(m)) for t, m in rows["/truth"]],
         notes=[(t, m["message"]) for t, m in rows["/log"]],
         metadata=metadata,
+        motion_t_s=np.array([t for t, _ in rows["/detector/motion"]], dtype=float),
+        motion=_nan_array(
+            [_xyz(m["inertial_force"]) + [m["flange_speed"]] for _, m in rows["/detector/motion"]],
+            4,
+        ),
     )
 
 

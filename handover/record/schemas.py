@@ -182,6 +182,22 @@ EVENTS = Topic(
     ),
     "once per event, at the cycle that emitted it",
 )
+MOTION = Topic(
+    "/detector/motion",
+    "handover.MotionState",
+    _object(
+        "handover.MotionState",
+        "The motion state the detector received with the contact wrench",
+        {
+            "inertial_force": _vector3(
+                "Inertial force the compensation subtracted beyond the load's weight [N], "
+                "sensor frame"
+            ),
+            "flange_speed": {"type": "number", "description": "Flange linear speed [m/s]"},
+        },
+    ),
+    "every cycle the detector reads the contact wrench (500 Hz)",
+)
 CHART_STATE = Topic(
     "/chart/state",
     "handover.ChartState",
@@ -233,6 +249,7 @@ TOPICS: tuple[Topic, ...] = (
     GRIPPER,
     PROBABILITIES,
     EVENTS,
+    MOTION,
     CHART_STATE,
     RELEASE_GATE,
     TRUTH,

@@ -149,6 +149,17 @@ class EpisodeRecorder:
                     "revision": event.revision,
                 },
             )
+        motion = record.motion
+        if motion is not None:
+            self._add(
+                "/detector/motion",
+                ns,
+                {
+                    "timestamp": stamp,
+                    "inertial_force": {"x": motion[0], "y": motion[1], "z": motion[2]},
+                    "flange_speed": motion[3],
+                },
+            )
         if record.chart_state is not None and record.chart_state != self._last_state:
             self._last_state = record.chart_state
             self._add("/chart/state", ns, {"timestamp": stamp, "state": record.chart_state})

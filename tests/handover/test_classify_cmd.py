@@ -107,3 +107,58 @@ def test_a_corrupt_model_exits_2(
 
 def test_a_missing_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     one_line_exit_2(["classify", "--input", str(tmp_path / "none.csv")], capsys)
+
+
+@pytest.fixture(scope="module")
+def moving_arm_csvs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """One transport and retreat of the simulated arm, nobody touching, as two CSV files: with
+    the motion state columns and with forces only."""
+    from handover.moving_arm import record_moving_arm
+    from perception.recording import UNLABELLED, Recording
+
+    rec = record_moving_arm(3, (0.45, -0.35, 0.35))
+    folder = tmp_path_factory.mktemp("moving")
+    paths = []
+    for name, motion in (("with_motion", rec.motion), ("forces_only", None)):
+        recording = Recording(
+            t_s=rec.t_s,
+            wrench_sensor=rec.wrench_contact_sensor,
+            labels=np.full(rec.t_s.shape[0], UNLABELLED, dtype=np.int64),
+            motion=motion,
+        )
+        paths.append(folder / f"{name}.csv")
+        write_csv(paths[-1], recording)
+    return paths[0], paths[1]
+
+
+def _onsets(path: Path, capsys: pytest.CaptureFixture[str]) -> list[dict]:
+    assert main(["classify", "--input", str(path), "--json"]) == 0
+    return [e for e in json.loads(capsys.readouterr().out)["events"] if e["kind"] == "onset"]
+
+
+def test_classify_reads_the_motion_columns_and_explains_the_moving_arms_residual(
+    moving_arm_csvs: tuple[Path, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    with_motion, forces_only = moving_arm_csvs
+    header = with_motion.read_text().splitlines()[0].split(",")
+    assert header[7:11] == ["inertial_fx", "inertial_fy", "inertial_fz", "flange_speed"]
+    assert _onsets(forces_only, capsys)  # forces alone take this residual for a contact
+    assert _onsets(with_motion, capsys) == []
+
+
+def test_a_recording_without_motion_columns_classifies_as_the_still_arm_detector(
+    moving_arm_csvs: tuple[Path, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    from perception.detector import GestureDetector
+    from perception.io import read_csv
+
+    rec = read_csv(moving_arm_csvs[1])
+    assert rec.motion is None
+    detector = GestureDetector.default()
+    expected = []
+    for t, w in zip(rec.t_s.tolist(), rec.wrench_sensor, strict=True):
+        for e in detector.push(t, w):  # no motion state: the still arm's detector
+            if e.kind == "onset":
+                expected.append((round(e.t_s, 6), e.gesture.value))
+    found = _onsets(moving_arm_csvs[1], capsys)
+    assert [(e["t"], e["gesture"]) for e in found] == expected

@@ -23,7 +23,7 @@ Nothing here is seen by the controller in an episode: it is offline data (``hand
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -180,7 +180,7 @@ def record_moving_arm(
     label_of = {name: i for i, name in enumerate(LABELS)}
     free = True
     for kind, rest_s, goal in plan:
-        if kind == "move":
+        if goal is not None:
             trajectory.set_target(goal)
         steps = round(rest_s / period_s)
         k = 0
@@ -235,8 +235,3 @@ def record_moving_arm(
         moving=np.asarray(moving),
         touches=applied,
     )
-
-
-def with_errors(params: SimParams, errors: str) -> SimParams:
-    """``params`` with the sensor's error model set to ``errors`` (ideal or realistic)."""
-    return replace(params, sensor=replace(params.sensor, errors=errors))

@@ -95,7 +95,12 @@ class DetectorConfig:
     stale_p: float = 0.8  # gate on, but p(no_contact) >= this ...
     stale_s: float = 0.2  # ... for this long: the baseline moved; end the contact, re-zero
     rezero_s: float = 0.1  # a re-zero's new baseline: the mean of this much of the last samples
-    motion_off_share: float = 0.7  # the off threshold's share of the motion-explained force
+    # A moving arm (docs/detector.md): the force its motion explains, added to the gate's
+    # on threshold (and this share of it to the off threshold).
+    motion_per_inertial_n: float = 0.25  # [N per N] of the inertial force's decaying peak
+    motion_per_speed_n: float = 1.0  # [N per m/s] of the flange speed's decaying peak
+    motion_decay_s: float = 1.0  # the peaks' decay time constant (the hose's swing)
+    motion_off_share: float = 0.7
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -130,11 +135,7 @@ class GestureDetector:
     """
 
     def __init__(
-        self,
-        model: WindowClassifier,
-        config: DetectorConfig | None = None,
-        motion_config: MotionResidualConfig | None = None,
-        **overrides: float,
+        self, model: WindowClassifier, config: DetectorConfig | None = None, **overrides: float
     ) -> None:
         base = config if config is not None else DetectorConfig()
         if overrides:
@@ -156,7 +157,14 @@ class GestureDetector:
         self._buf = np.zeros((self._w, self._c), dtype=np.float32)  # ring buffer, as pushed
         self._window = np.zeros((self._w, self._c), dtype=np.float32)  # what the network sees
         self._predict_window = getattr(model, "predict_window", None)
-        self.motion = MotionResidual(motion_config, self._dt_s)
+        self.motion = MotionResidual(
+            MotionResidualConfig(
+                per_inertial_n=base.motion_per_inertial_n,
+                per_speed_n=base.motion_per_speed_n,
+                decay_s=base.motion_decay_s,
+            ),
+            self._dt_s,
+        )
         self.reset()
 
     @classmethod
@@ -236,7 +244,10 @@ class GestureDetector:
     # -- the per-sample path ---------------------------------------------------------------------
 
     def push(
-        self, t_s: float, force_sensor_n: np.ndarray, motion: np.ndarray | None = None
+        self,
+        t_s: float,
+        force_sensor_n: np.ndarray,
+        motion: np.ndarray | list[float] | None = None,
     ) -> tuple[GestureEvent, ...]:
         """Add one sample at ``t_s`` [s]: 3 forces [N], or a 6-vector wrench [N, Nm] (a model
         of force only uses its forces; a model of force and torque needs all 6).
@@ -250,7 +261,7 @@ class GestureDetector:
         Returns the events this sample caused, in order (empty most of the time).
         """
         if motion is not None:
-            mv = motion.tolist() if isinstance(motion, np.ndarray) else list(motion)
+            mv = motion if isinstance(motion, list) else np.asarray(motion, float).tolist()
             if len(mv) != 4 or not math.isfinite(mv[0] + mv[1] + mv[2] + mv[3]):
                 raise DetectorInputError(f"motion must be 4 finite floats at t = {t_s} s: {mv}")
             self.explained_n = self.motion.update(mv[0], mv[1], mv[2], mv[3])

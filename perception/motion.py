@@ -34,12 +34,12 @@ MOTION_COLUMNS = ("inertial_fx", "inertial_fy", "inertial_fz", "flange_speed")
 
 @dataclass(frozen=True, kw_only=True)
 class MotionResidualConfig:
-    """How much residual force a motion explains (gains per unit of motion, times in s)."""
+    """How much residual force a motion explains (gains per unit of motion, times in s); the
+    detector sets them from its :class:`~perception.detector.DetectorConfig` (``motion_*``)."""
 
     per_inertial_n: float = 0.25  # [N per N] of the inertial force's decaying peak
     per_speed_n: float = 1.0  # [N per m/s] of the flange speed's decaying peak
     decay_s: float = 1.0  # time constant of the peaks' decay (the hose's swing dies out)
-    still_n: float = 0.05  # below this explained force [N] the arm counts as still
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -68,11 +68,6 @@ class MotionResidual:
         self._inertial_peak_n = 0.0
         self._speed_peak_m_s = 0.0
         self.explained_n = 0.0
-
-    @property
-    def moving(self) -> bool:
-        """The motion explains more than ``still_n``: the arm moves, or has just moved."""
-        return self.explained_n > self.config.still_n
 
     def update(self, fx: float, fy: float, fz: float, speed_m_s: float) -> float:
         """Fold in one sample's motion state; return :attr:`explained_n` [N]."""

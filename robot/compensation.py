@@ -265,16 +265,19 @@ class WristCompensator:
         its load model subtracted beyond the load's weight (mass times the sensor's
         acceleration) and the sensor's linear speed [m/s]: the motion state the detector reads
         (plain floats)."""
-        w = self.last_load_wrench.tolist()
-        r = self.rotation_base_sensor
-        weight = self._load.mass_kg * GRAVITY_M_S2
-        fx = w[0] - weight * float(r[2, 0])
-        fy = w[1] - weight * float(r[2, 1])
-        fz = w[2] - weight * float(r[2, 2])
         if not self.settings.inertial_term:
             return [0.0, 0.0, 0.0, 0.0]
+        w = self.last_load_wrench.tolist()
+        up = self.rotation_base_sensor[2].tolist()  # the base's z axis in sensor axes
+        weight = self._load.mass_kg * GRAVITY_M_S2
+        # The sensor frame's velocity from the update's RNEA (its forward pass set data.v).
         v = pin.getFrameVelocity(self._model, self._data, self._fid).linear.tolist()
-        return [fx, fy, fz, math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])]
+        return [
+            w[0] - weight * up[0],
+            w[1] - weight * up[1],
+            w[2] - weight * up[2],
+            math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]),
+        ]
 
     def rezero(self) -> np.ndarray:
         """Fold the mean residual of the recent window into the bias; return the change (6,).

@@ -164,7 +164,15 @@ def touch_job(args: tuple[int, str, float, float]) -> dict[str, Any]:
     touches = (a,) if a.start_s + a.trace.offset_s + 0.5 > b.start_s else (a, b)
     rec = record_moving_arm(seed, HANDOVER_M, sim_params(errors, rs, vs), touches=touches)
     detector = GestureDetector.default()
-    result = run_detector(detector, rec, True)
+    return {
+        "touches": score_touches(rec, run_detector(detector, rec, True)),
+        "forces": score_touches(rec, run_detector(detector, rec, False)),
+    }
+
+
+def score_touches(rec: MovingArmRecording, result: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per applied touch: right gesture named within 1 s, contact onset latency [s], and for
+    a bump the delay from the true force crossing 8 N to the bump event [s]."""
     true_norm = np.linalg.norm(rec.contact_true_sensor_n, axis=1)
     scored = []
     for kind, onset_s, offset_s in rec.touches:
@@ -182,11 +190,12 @@ def touch_job(args: tuple[int, str, float, float]) -> dict[str, Any]:
         scored.append(
             {"kind": kind, "right": right, "latency": latency, "bump_latency": bump_latency}
         )
-    return {"touches": scored}
+    return scored
 
 
 def pct(values: list[float], q: float) -> float:
-    return float(np.percentile(values, q)) if values else math.nan
+    """The q-th percentile (nearest rank: a never-found touch counts as infinitely late)."""
+    return float(np.percentile(values, q, method="inverted_cdf")) if values else math.nan
 
 
 def quiet_figures(results: list[dict[str, Any]], key: str) -> dict[str, float]:
@@ -203,8 +212,10 @@ def quiet_figures(results: list[dict[str, Any]], key: str) -> dict[str, float]:
     }
 
 
-def touch_figures(results: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
-    rows = [t for r in results for t in r["touches"]]
+def touch_figures(
+    results: list[dict[str, Any]], key: str = "touches"
+) -> dict[str, dict[str, float]]:
+    rows = [t for r in results for t in r[key]]
     out: dict[str, dict[str, float]] = {}
     for kind in GESTURES:
         mine = [t for t in rows if t["kind"] == kind]
@@ -231,9 +242,18 @@ def touch_figures(results: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
 
 
 def run_set(
-    pool: ProcessPoolExecutor, seeds: int, errors: str, rs: float, vs: float, touches: bool
+    pool: ProcessPoolExecutor,
+    seeds: int,
+    errors: str,
+    rs: float,
+    vs: float,
+    touches: bool,
+    quiet_too: bool = True,
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    quiet = list(pool.map(quiet_job, [(s, errors, rs, vs) for s in range(seeds)], chunksize=2))
+    quiet = []
+    if quiet_too:
+        jobs = [(s, errors, rs, vs) for s in range(seeds)]
+        quiet = list(pool.map(quiet_job, jobs, chunksize=2))
     touched: list[dict[str, Any]] = []
     if touches:
         jobs = [(1000 + s, errors, rs, vs) for s in range(seeds)]
@@ -243,6 +263,8 @@ def run_set(
 
 def print_figures(quiet: list[dict[str, Any]], touched: list[dict[str, Any]]) -> None:
     for key, name in (("motion", "with motion state"), ("forces", "forces only")):
+        if not quiet:
+            break
         q = quiet_figures(quiet, key)
         print(
             f"nobody touching, {name}: {q['onsets']} onsets in {q['moving_min']:.1f} min of "
@@ -250,8 +272,11 @@ def print_figures(quiet: list[dict[str, Any]], touched: list[dict[str, Any]]) ->
             f"{100 * q['no_contact_share']:.2f} % of moving hops; contacts held > 2 s: "
             f"{q['long_contacts']}"
         )
-    if touched:
-        figs = touch_figures(touched)
+    for key, name in (("touches", "with motion state"), ("forces", "forces only")):
+        if not touched:
+            break
+        print(f"people touching the moving arm, {name}:")
+        figs = touch_figures(touched, key)
         for kind in GESTURES:
             f = figs[kind]
             extra = (
@@ -278,8 +303,8 @@ def sweep(pool: ProcessPoolExecutor, seeds: int, out: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    residual_scales = (0.0, 1.0, 2.0, 4.0, 6.0, 8.0)
-    vibration_scales = (0.0, 1.0, 4.0, 10.0, 20.0)
+    residual_scales = (0.0, 1.0, 3.0, 6.0, 10.0)
+    vibration_scales = (0.0, 1.0, 5.0, 20.0)
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
     for col, (label, scales) in enumerate(
         (("residual", residual_scales), ("vibration", vibration_scales))
@@ -336,6 +361,7 @@ def main() -> None:
     parser.add_argument("--residual-scale", type=float, default=1.0)
     parser.add_argument("--vibration-scale", type=float, default=1.0)
     parser.add_argument("--no-touches", action="store_true")
+    parser.add_argument("--no-quiet", action="store_true", help="only the touching set")
     parser.add_argument("--sweep", metavar="PNG", help="the where-it-breaks sweep, to PNG")
     args = parser.parse_args()
     start = time.perf_counter()
@@ -350,6 +376,7 @@ def main() -> None:
             args.residual_scale,
             args.vibration_scale,
             not args.no_touches,
+            not args.no_quiet,
         )
     print(
         f"moving arm, errors = {args.errors!r}, residual x{args.residual_scale}, vibration "

@@ -30,6 +30,7 @@ import pinocchio as pin
 
 from perception.gestures import LABELS
 from perception.motion import MOTION_COLUMNS
+from perception.recording import Recording
 from perception.touch.trace import ContactTrace
 from robot.backend import GripperState
 from robot.compensation import CompensationSettings, JointAccelerationEstimator, WristCompensator
@@ -235,3 +236,59 @@ def record_moving_arm(
         moving=np.asarray(moving),
         touches=applied,
     )
+
+
+#: The training gestures of :func:`training_recordings`, in turn (None: nobody touching).
+TRAINING_GESTURES = (None, "tap", "touch", "grab", "slip", "bump")
+
+
+def training_recordings(
+    n: int, seed: int, handover_position_m: tuple[float, float, float] = (0.45, -0.35, 0.35)
+) -> list[Recording]:
+    """``n`` labelled recordings of the moving arm (:func:`record_moving_arm`, seeds
+    ``seed * 100_000 + 50_000 + i``, the error model's whole range): every sixth with nobody
+    touching, the others with one gesture of a random person during the transport (a bump
+    labelled a touch), as perception's :class:`~perception.recording.Recording` (the contact
+    wrench and the motion state; each its own subject, ids from 50,000): what
+    ``handover train --moving-arm N`` adds to the training split."""
+    from perception.gestures import Gesture
+    from perception.recording import Recording, events_from_labels
+    from perception.touch import END_EFFECTOR, draw_subject, synthesize
+    from perception.touch.touch import HoldStyle, TouchParams, touch
+
+    out = []
+    for i in range(n):
+        rec_seed = seed * 100_000 + 50_000 + i
+        rng = np.random.default_rng([rec_seed, 27])
+        kind = TRAINING_GESTURES[i % len(TRAINING_GESTURES)]
+        touches: tuple[AppliedTouch, ...] = ()
+        start_s = float(rng.uniform(0.7, 2.2))
+        if kind == "bump":
+            d = rng.normal(size=3)
+            d /= np.linalg.norm(d)
+            params = TouchParams(
+                force_n=float(rng.uniform(10.0, 20.0)),
+                duration_s=float(rng.uniform(0.1, 0.4)),
+                direction=(float(d[0]), float(d[1]), float(d[2])),
+                point_m=(0.0, 0.0, 0.16),
+                style=HoldStyle(rise_s=0.05, release_s=0.05),
+            )
+            touches = (AppliedTouch(start_s, touch(params, rng), "bump"),)
+        elif kind is not None:
+            person = draw_subject(int(rng.integers(10_000)), rng)
+            trace = synthesize(person.draw(Gesture(kind), rng, END_EFFECTOR), rng)
+            touches = (AppliedTouch(start_s, trace, kind),)
+        rec = record_moving_arm(rec_seed, handover_position_m, touches=touches)
+        out.append(
+            Recording(
+                t_s=rec.t_s,
+                wrench_sensor=rec.wrench_contact_sensor,
+                labels=rec.labels,
+                events=events_from_labels(rec.t_s, rec.labels),
+                subject_id=50_000 + i,
+                source="moving-arm",
+                name=f"moving-arm-{rec_seed}",
+                motion=rec.motion,
+            )
+        )
+    return out

@@ -40,6 +40,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="a model of force and torque (6 channels; the shipped model uses force only)",
     )
+    parser.add_argument(
+        "--moving-arm",
+        type=int,
+        default=0,
+        metavar="N",
+        help="add N recordings of the simulated arm moving (realistic errors, through the "
+        "loop's compensation; nobody touching or one gesture each) to the training split "
+        "(default 0: the shipped model's data)",
+    )
     parser.add_argument("--json", action="store_true", help="print the model header as JSON")
 
 
@@ -76,15 +85,26 @@ def run(args: argparse.Namespace) -> int:
     if args.windows is not None:
         per_eval = max(10, args.windows // 6)
         config = dataclasses.replace(config, train_per_class=args.windows, eval_per_class=per_eval)
+    if not 0 <= args.moving_arm <= 10_000:
+        raise UserError(f"--moving-arm {args.moving_arm}: expected 0..10000")
+    extra = []
+    if args.moving_arm:
+        from handover.moving_arm import training_recordings
+
+        progress(f"recording {args.moving_arm} transports and retreats of the simulated arm")
+        extra = training_recordings(args.moving_arm, args.seed)
+    extra_source = {"moving_arm": args.moving_arm, "seeds": f"{args.seed} * 100000 + 50000 + i"}
     if args.data is None:
-        model = train_on_generated(config, DataConfig(), progress)
+        model = train_on_generated(config, DataConfig(), progress, extra, extra_source)
     else:
         recordings = load_dataset_dir(args.data)
         progress(f"{len(recordings)} recordings from {args.data}")
-        source = {"data": str(args.data), "files": [r.name for r in recordings]}
+        source: dict[str, object] = {"data": str(args.data), "files": [r.name for r in recordings]}
         test_subjects, val_subjects = held_out_subject_counts(len(set(subject_keys(recordings))))
+        if extra:
+            source["extra_train"] = extra_source
         model = train_on_recordings(
-            recordings, config, test_subjects, val_subjects, source, progress
+            recordings, config, test_subjects, val_subjects, source, progress, extra
         )
     model.save(args.out)
     args.out.with_suffix(".json").write_text(model.header.to_json() + "\n", encoding="utf-8")

@@ -358,13 +358,20 @@ def train_on_recordings(
     val_subjects: int,
     source: Mapping[str, object],
     progress: Progress = _quiet,
+    extra_train: Sequence[Recording] = (),
 ) -> DetectorModel:
     """Train on labelled ``recordings`` split by subject; the header records ``source``, the
-    split's subjects and the test accuracy on held-out subjects."""
-    unlabelled = [r.name or str(i) for i, r in enumerate(recordings) if not r.is_labelled]
+    split's subjects and the test accuracy on held-out subjects. ``extra_train``: labelled
+    recordings added to the training split only (a moving arm's, ``handover train
+    --moving-arm``); none: the split and the windows are those of ``recordings`` alone."""
+    unlabelled = [
+        r.name or str(i) for i, r in enumerate([*recordings, *extra_train]) if not r.is_labelled
+    ]
     if unlabelled:
         raise ParameterError("recordings", unlabelled[:3], "need a label on every sample")
     splits = split_recordings_by_subject(recordings, config.seed, test_subjects, val_subjects)
+    if extra_train:
+        splits["train"] = [*splits["train"], *extra_train]
     rng = np.random.default_rng([config.seed, 17])
     progress("cutting end-labelled streaming windows")
 
@@ -400,16 +407,21 @@ def train_on_generated(
     config: TrainingConfig | None = None,
     data: DataConfig | None = None,
     progress: Progress = _quiet,
+    extra_train: Sequence[Recording] = (),
+    extra_source: Mapping[str, object] | None = None,
 ) -> DetectorModel:
     """Train on the generated dataset (``perception.dataset.generate_dataset``) with the
-    defaults unless given: this reproduces the shipped model."""
+    defaults unless given: this reproduces the shipped model. ``extra_train`` (described by
+    ``extra_source`` in the header): recordings added to the training split only."""
     from perception.dataset import generate_dataset
 
     config = config or TrainingConfig()
     data = data or DataConfig()
     progress(f"generating {data.n_subjects} subjects x {data.minutes_per_subject} min")
     recordings = generate_dataset(data.n_subjects, data.minutes_per_subject, config.seed)
-    source = {"data": "generated", "data_config": asdict(data)}
+    source: dict[str, object] = {"data": "generated", "data_config": asdict(data)}
+    if extra_train:
+        source["extra_train"] = dict(extra_source or {"recordings": len(extra_train)})
     return train_on_recordings(
-        recordings, config, data.test_subjects, data.val_subjects, source, progress
+        recordings, config, data.test_subjects, data.val_subjects, source, progress, extra_train
     )

@@ -62,3 +62,18 @@ def test_train_errors_exit_2(
         (unlabelled / f"r{i}.csv").write_text("t,fx,fy,fz\n0,0,0,0\n0.002,0,0,0\n0.004,0,0,0\n")
     line = one_line_exit_2(["train", "--data", str(unlabelled), "--windows", "10"], capsys)
     assert "label" in line
+
+
+def test_train_adds_moving_arm_recordings_to_the_training_split_only(
+    csv_folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "moving.pt"
+    argv = ["train", "--data", str(csv_folder), "--out", str(out), "--epochs", "1"]
+    assert main([*argv, "--windows", "30", "--moving-arm", "2"]) == 0
+    assert "recording 2 transports" in capsys.readouterr().err
+    model = DetectorModel.load(out)
+    assert model.header.training["extra_train"]["moving_arm"] == 2
+    subjects = model.header.training["subjects"]
+    assert {50_000, 50_001} <= set(subjects["train"])
+    assert not {50_000, 50_001} & set(subjects["val"] + subjects["test"])
+    assert model.header.input_channels == 3  # what the network reads: force only

@@ -303,7 +303,7 @@ def sweep(pool: ProcessPoolExecutor, seeds: int, out: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    residual_scales = (0.0, 1.0, 3.0, 6.0, 10.0)
+    residual_scales = (0.0, 1.0, 2.0, 3.0, 6.0)  # swing_kg stays within its 2 kg bound
     vibration_scales = (0.0, 1.0, 5.0, 20.0)
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
     for col, (label, scales) in enumerate(

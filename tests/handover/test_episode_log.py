@@ -127,3 +127,18 @@ def test_replay_of_a_foreign_file_is_exit_2(
     bogus.write_bytes(b"not an mcap file")
     assert main(["replay", str(bogus)]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_classify_reads_an_episode_log_with_the_motion_its_detector_saw(
+    cooperative: tuple[dict, EpisodeLog, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    summary, log, out = cooperative
+    # The motion state is logged on every cycle the detector read, and moves in transport.
+    assert len(log.motion_t_s) > 1000 and set(log.motion_t_s.tolist()) <= set(log.t_s.tolist())
+    assert float(log.motion[:, 3].max()) > 0.1  # flange speed [m/s]
+    capsys.readouterr()
+    assert main(["classify", "--input", str(out / "episode.mcap"), "--json"]) == 0
+    events = json.loads(capsys.readouterr().out)["events"]
+    onsets = [(e["gesture"], e["revision"]) for e in events if e["kind"] == "onset"]
+    episode = [(e["gesture"], e["revision"]) for e in summary["events"] if e["kind"] == "onset"]
+    assert onsets == episode

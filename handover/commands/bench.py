@@ -6,12 +6,17 @@ scenario once per round: the machine's speed drifts over tens of seconds, and a 
 should not land on one scenario), with the episode log written, and times every cycle's
 stages on the thread's CPU clock (:class:`handover.bench.StageProbe`). Prints a table per
 scenario, and with ``--json`` one object (docs/realtime.md#handover-bench explains each key).
-``--realtime`` paces every episode to the wall clock and counts its overruns.
+``--realtime`` paces every episode to the wall clock and counts its overruns. ``--view`` runs
+every episode a second time with the live viewer of ``handover demo --view`` (its own process,
+fed at display rate, a websocket client reading all it sends as a browser would), alternating
+the order from round to round, and prints both sides: the JSON object's figures are without
+the viewer, ``with_view`` holds the same figures with it.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import statistics
 import sys
@@ -35,6 +40,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeat", type=int, default=3, help="runs per scenario (default 3)")
     parser.add_argument(
         "--realtime", action="store_true", help="pace to the wall clock and count overruns"
+    )
+    parser.add_argument(
+        "--view",
+        action="store_true",
+        help="also run each episode with the live viewer and show both side by side",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
@@ -60,48 +70,115 @@ class _CpuSpan:
 
 
 def run(args: argparse.Namespace) -> int:
-    from handover.bench import StageProbe, bare_library_us, bench_figures
-    from handover.episode import EpisodeOptions, run_episode
+    from handover.bench import bare_library_us, bench_figures
     from handover.errors import UserError
     from handover.world.scenario import load_scenario, shipped_scenarios
 
     if args.repeat < 1:
         raise UserError(f"--repeat {args.repeat}: expected at least 1")
+    if args.view:
+        from handover.view.live import require_viser
+
+        require_viser("bench --view")
     names = args.scenario or shipped_scenarios()
     scenarios = [load_scenario(name) for name in names]  # a bad name fails before any run
-    probes: list[StageProbe] = []
-    summaries: list[dict[str, Any]] = []
-    by_scenario: dict[str, list[tuple[dict[str, Any], StageProbe]]] = {}
+    modes = (False, True) if args.view else (False,)
+    runs: dict[bool, _Runs] = {mode: _Runs() for mode in modes}
     with tempfile.TemporaryDirectory(prefix="handover-bench-") as tmp:
         for k in range(args.repeat):
             for scenario in scenarios:
-                probe, span = StageProbe(), _CpuSpan()
-                options = EpisodeOptions(
-                    out_dir=Path(tmp) / f"{scenario.name}-{k}",
-                    realtime=args.realtime,
-                    progress=False,
-                    observer=span,
-                    probe=probe,
-                )
-                summary = run_episode(scenario, options)
-                probe.finish()
-                summary["rtf_cpu"] = span.rtf()
-                probes.append(probe)
-                summaries.append(summary)
-                by_scenario.setdefault(scenario.name, []).append((summary, probe))
-                if not args.json:
-                    sys.stderr.write(
-                        f"  round {k + 1}/{args.repeat}: {scenario.name}: {summary['outcome']}\n"
-                    )
-    figures = bench_figures(probes, summaries, bare_library_us(), args.realtime)
-    figures["scenarios"] = {
-        name: _scenario_row(runs, args.realtime) for name, runs in by_scenario.items()
-    }
+                for view in modes if k % 2 == 0 else modes[::-1]:
+                    out = Path(tmp) / f"{scenario.name}-{k}{'-view' if view else ''}"
+                    runs[view].add(scenario.name, *_run_one(scenario, out, args.realtime, view))
+                    if not args.json:
+                        outcome = runs[view].summaries[-1]["outcome"]
+                        side = " (with the viewer)" if view else ""
+                        sys.stderr.write(
+                            f"  round {k + 1}/{args.repeat}: {scenario.name}{side}: {outcome}\n"
+                        )
+    bare = bare_library_us()
+    figures = runs[False].figures(bench_figures, bare, args.realtime)
+    if args.view:
+        figures["with_view"] = runs[True].figures(bench_figures, bare, args.realtime)
     if args.json:
         sys.stdout.write(json.dumps(figures, indent=2) + "\n")
     else:
         _print_table(figures, args.realtime)
-    return 0 if figures["passed"] == figures["runs"] else 1
+        if args.view:
+            sys.stdout.write("\nwith the live viewer:\n")
+            _print_table(figures["with_view"], args.realtime)
+            _print_sides(figures)
+    passed = all(f["passed"] == f["runs"] for f in (figures, figures.get("with_view", figures)))
+    return 0 if passed else 1
+
+
+class _Runs:
+    """One side's runs (with or without the viewer): probes, summaries, by scenario."""
+
+    def __init__(self) -> None:
+        self.probes: list[Any] = []
+        self.summaries: list[dict[str, Any]] = []
+        self.by_scenario: dict[str, list[tuple[dict[str, Any], Any]]] = {}
+
+    def add(self, name: str, summary: dict[str, Any], probe: Any) -> None:
+        self.probes.append(probe)
+        self.summaries.append(summary)
+        self.by_scenario.setdefault(name, []).append((summary, probe))
+
+    def figures(self, bench_figures: Any, bare: Any, realtime: bool) -> dict[str, Any]:
+        figures: dict[str, Any] = bench_figures(self.probes, self.summaries, bare, realtime)
+        figures["scenarios"] = {
+            name: _scenario_row(runs, realtime) for name, runs in self.by_scenario.items()
+        }
+        if "view_frames" in self.summaries[0]:
+            figures["view_frames"] = {
+                key: sum(s["view_frames"][key] for s in self.summaries)
+                for key in ("sent", "dropped")
+            }
+        return figures
+
+
+def _run_one(scenario: Any, out: Path, realtime: bool, view: bool) -> tuple[dict[str, Any], Any]:
+    """One episode, timed; with ``view`` fed to a live viewer read by a websocket client."""
+    from handover.bench import StageProbe
+    from handover.episode import EpisodeOptions, run_episode
+
+    probe, span = StageProbe(), _CpuSpan()
+    options = EpisodeOptions(
+        out_dir=out, realtime=realtime, progress=False, observer=span, probe=probe
+    )
+    if view:
+        from handover.episode import episode_metadata, load_controller_config
+        from handover.view.feed import ViewSetup
+        from handover.view.live import LiveViewer
+
+        metadata = episode_metadata(scenario, load_controller_config(None))
+        viewer = LiveViewer(ViewSetup.from_metadata(metadata), port=0)
+        try:
+            viewer.attach_reader()
+            summary = run_episode(scenario, dataclasses.replace(options, viewer=viewer.feed))
+            summary["view_frames"] = {"sent": viewer.feed.sent, "dropped": viewer.feed.dropped}
+        finally:
+            viewer.close()
+    else:
+        summary = run_episode(scenario, options)
+    probe.finish()
+    summary["rtf_cpu"] = span.rtf()
+    return summary, probe
+
+
+def _print_sides(figures: dict[str, Any]) -> None:
+    """The figures the viewer could move, without and with it, side by side."""
+    a, b = figures, figures["with_view"]
+    out = sys.stdout
+    out.write(f"\n{'':24s} {'without --view':>15s} {'with --view':>12s}\n")
+    for key in ("p50", "p99", "p999", "max"):
+        name = f"CPU per cycle {key} [us]"
+        out.write(f"{name:24s} {a['cycle_cpu_us'][key]:15.0f} {b['cycle_cpu_us'][key]:12.0f}\n")
+    out.write(f"{'real-time factor (wall)':24s} {a['rtf']:15.1f} {b['rtf']:12.1f}\n")
+    out.write(f"{'real-time factor (CPU)':24s} {a['rtf_cpu']:15.1f} {b['rtf_cpu']:12.1f}\n")
+    frames = b.get("view_frames", {"sent": 0, "dropped": 0})
+    out.write(f"frames sent to the viewer {frames['sent']}, dropped {frames['dropped']}\n")
 
 
 def _scenario_row(runs: list[tuple[dict[str, Any], Any]], realtime: bool) -> dict[str, Any]:

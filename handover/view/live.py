@@ -28,6 +28,21 @@ from handover.view.feed import ViewerFeed, ViewSetup
 START_TIMEOUT_S = 60.0
 
 
+#: A websocket client that reads and discards what the viewer sends (`attach_reader`).
+_READER = """
+import sys, viser
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
+with connect(sys.argv[1], subprotocols=["viser-v" + viser.__version__], max_size=None) as ws:
+    ws.recv(); print("connected", flush=True)
+    try:
+        while True:
+            ws.recv()
+    except ConnectionClosed:
+        pass
+"""
+
+
 class ViewerStartError(UserError):
     """The viewer process did not start (its reason follows)."""
 
@@ -68,6 +83,7 @@ class LiveViewer:
 
     def __init__(self, setup: ViewSetup, host: str = "127.0.0.1", port: int = 8080) -> None:
         require_viser("--view")
+        self._readers: list[subprocess.Popen[str]] = []
         feed_read, feed_write = os.pipe()
         status_read, status_write = os.pipe()
         command = [
@@ -123,8 +139,27 @@ class LiveViewer:
         """Wait until the viewer process ends (Ctrl-C ends it); its exit code."""
         return self._process.wait()
 
+    def attach_reader(self) -> None:
+        """Connect a websocket client that reads and discards everything the viewer sends, as
+        a browser does (``handover bench --view``: the viewer's traffic without a browser's
+        rendering, which is the user's machine's load, not the loop's). Returns once it is
+        connected and the scene's first burst is over; :meth:`close` ends it."""
+        ws_url = self.url.replace("http://", "ws://")
+        reader = subprocess.Popen(
+            [sys.executable, "-c", _READER, ws_url], stdout=subprocess.PIPE, text=True
+        )
+        self._readers.append(reader)
+        assert reader.stdout is not None
+        if reader.stdout.readline().strip() != "connected":
+            raise ViewerStartError("a websocket client could not connect to the viewer")
+        time.sleep(1.0)  # the scene's first burst, before any episode starts
+
     def close(self) -> None:
         """Close the feed and end the viewer process; safe to call twice."""
+        for reader in self._readers:
+            reader.terminate()
+            reader.wait()
+        self._readers.clear()
         self.feed.close()
         if self._process.poll() is None:
             self._process.terminate()

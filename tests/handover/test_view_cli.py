@@ -87,3 +87,18 @@ def test_demo_view_serves_the_episode_live_then_its_log_until_ctrl_c(tmp_path: P
     for key in ("outcome", "states", "events", "release_latency_s", "t_released"):
         assert summary[key] == plain[key], key
     assert os.path.exists(tmp_path / "run" / "episode.mcap")
+
+
+def test_bench_view_gives_both_sides_and_the_viewer_sees_every_frame(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    args = ["bench", "--scenario", "sensor_fault", "--repeat", "1", "--view", "--json"]
+    assert main(args) == 0
+    figures = json.loads(capsys.readouterr().out)
+    without, with_view = figures, figures["with_view"]
+    assert set(with_view["cycle_cpu_us"]) == set(without["cycle_cpu_us"])
+    assert with_view["cycles"] == without["cycles"] > 0  # the same episode on both sides
+    assert with_view["scenarios"]["sensor_fault"]["outcome"] == "fault"
+    frames = with_view["view_frames"]
+    assert frames["sent"] > 0 and frames["dropped"] == 0
+    assert "view_frames" not in without

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import pytest
-from behaviors_rig import Rig
+
+from behaviors.testing import ControllerRig
 
 
 @pytest.fixture(scope="session")
-def make_rig() -> type[Rig]:
-    """The Rig class (session scope, so hypothesis tests may build fresh rigs inside)."""
-    return Rig
+def make_rig() -> type[ControllerRig]:
+    """The kit's ControllerRig class (session scope, so hypothesis tests may build fresh rigs
+    inside)."""
+    return ControllerRig

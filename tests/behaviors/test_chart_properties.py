@@ -11,13 +11,14 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from behaviors_rig import PAYLOAD_KG, Rig
 from hypothesis import given
 from hypothesis import strategies as st
 
 from behaviors.chart import HandoverChart
 from behaviors.config import ControllerConfig
 from behaviors.release_gate import GateVerdict
+from behaviors.testing import PAYLOAD_KG
+from behaviors.testing import ControllerRig as Rig
 from perception.gestures import Gesture
 
 NON_GRAB = [Gesture.TAP, Gesture.TOUCH, Gesture.SLIP]

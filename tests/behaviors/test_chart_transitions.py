@@ -1,7 +1,8 @@
 """Every transition of the handover chart, driven by events: the state reached and the commands.
 
-The chart is driven directly (``send_at``), without the controller, so each test names the
-events that lead to its source state and checks what the transition leaves for the loop.
+The chart is driven directly, without the controller, with the test kit
+(:mod:`behaviors.testing`): ``chart_in`` reaches each test's source state along the kit's
+event paths, ``send`` sends one event and returns what the transition leaves for the loop.
 """
 
 from __future__ import annotations
@@ -11,49 +12,9 @@ import pytest
 from behaviors.chart import Deadline, HandoverChart
 from behaviors.commands import Hold, MoveTo, Resume, Stop
 from behaviors.config import BumpConfig, ControllerConfig, CueConfig, Timeouts
-from behaviors.release_gate import GateVerdict
-
-HOME = (0.3, 0.1, 0.3)
-HANDOVER = (0.6, 0.0, 0.3)
-
-#: Events (with their arguments) that lead from idle to each state.
-PATHS: dict[str, list[tuple[str, dict]]] = {
-    "idle": [],
-    "acquire": [("start", {})],
-    "transport": [("start", {}), ("object_held", {})],
-}
-PATHS["transport_paused"] = PATHS["transport"] + [("bump", {})]
-PATHS["present"] = PATHS["transport"] + [("arrived", {})]
-PATHS["approach"] = PATHS["present"] + [("tap", {"cue_direction_xy": (1.0, 0.0)})]
-PATHS["engaged"] = PATHS["present"] + [("grab", {})]
-PATHS["grab_lapsed"] = PATHS["engaged"] + [("grab_ended", {})]
-PATHS["slipping"] = PATHS["grab_lapsed"] + [("slip", {})]
-
-
-def _verdict(release: bool) -> GateVerdict:
-    return GateVerdict(release, release, True, 0.5, 2.0, release, 0.0, False, 0.1, 0.0)
-
-
-PATHS["releasing"] = PATHS["engaged"] + [("release", {"verdict": _verdict(True)})]
-PATHS["verify"] = PATHS["releasing"] + [("gripper_opened", {})]
-PATHS["regrasp"] = PATHS["verify"] + [("load_remains", {})]
-PATHS["retreat"] = PATHS["verify"] + [("load_left", {})]
-PATHS["retreat_paused"] = PATHS["retreat"] + [("bump", {})]
-
-
-def chart_in(state: str, config: ControllerConfig | None = None) -> HandoverChart:
-    """A fresh chart driven to ``state`` (one event per second of loop time), commands cleared."""
-    chart = HandoverChart(config or ControllerConfig(), HOME, HANDOVER)
-    for i, (event, kwargs) in enumerate(PATHS[state]):
-        chart.send_at(event, float(i), **kwargs)
-    assert chart.state_id == state
-    chart.take_commands()
-    return chart
-
-
-def send(chart: HandoverChart, event: str, t_s: float = 100.0, **kwargs: object) -> tuple:
-    chart.send_at(event, t_s, **kwargs)
-    return chart.take_commands()
+from behaviors.testing import EVENT_PATHS, chart_in, gate_verdict, send
+from behaviors.testing import HANDOVER_M as HANDOVER
+from behaviors.testing import HOME_M as HOME
 
 
 def test_starts_idle_with_the_gripper_open_and_no_commands() -> None:
@@ -244,13 +205,13 @@ def test_present_timeout_retreats_with_the_object(source: str) -> None:
     assert chart.state_id == "done" and chart.outcome == "kept"
 
 
-def test_release_opens_the_gripper_only_on_the_gates_verdict() -> None:
+def test_release_opens_the_gripper_only_on_the_gatesgate_verdict() -> None:
     chart = chart_in("engaged")
-    send(chart, "release", verdict=_verdict(False))
+    send(chart, "release", verdict=gate_verdict(False))
     assert chart.state_id == "engaged" and chart.gripper_cmd_closed is True
     send(chart, "release")
     assert chart.state_id == "engaged" and chart.gripper_cmd_closed is True
-    send(chart, "release", 60.0, verdict=_verdict(True))
+    send(chart, "release", 60.0, verdict=gate_verdict(True))
     assert chart.state_id == "releasing"
     assert chart.gripper_cmd_closed is False
     assert chart.deadline == Deadline("releasing", "release_timeout", 61.5)
@@ -291,7 +252,7 @@ def test_regrasp_timeout_is_a_fault_with_the_gripper_closed() -> None:
     assert chart.state_id == "fault" and chart.gripper_cmd_closed is True
 
 
-@pytest.mark.parametrize("state", sorted(PATHS))
+@pytest.mark.parametrize("state", sorted(EVENT_PATHS))
 def test_fault_from_any_state_stops_and_never_opens(state: str) -> None:
     chart = chart_in(state)
     released = chart.object_released
@@ -313,7 +274,7 @@ class FailingCueChart(HandoverChart):
 
 def test_an_exception_in_an_action_routes_error_execution_to_fault() -> None:
     chart = FailingCueChart(ControllerConfig(), HOME, HANDOVER)
-    for i, (event, kwargs) in enumerate(PATHS["present"]):
+    for i, (event, kwargs) in enumerate(EVENT_PATHS["present"]):
         chart.send_at(event, float(i), **kwargs)
     chart.send_at("tap", 10.0, cue_direction_xy=(1.0, 0.0))
     assert chart.state_id == "fault"
@@ -347,7 +308,7 @@ def test_final_states_ignore_every_event(final: str) -> None:
         send(chart, "fault_detected", reason="x")
     closed = chart.gripper_cmd_closed
     for event in ("start", "grab", "release", "fault_detected", "load_remains"):
-        send(chart, event, verdict=_verdict(True))
+        send(chart, event, verdict=gate_verdict(True))
     assert chart.state_id == final and chart.gripper_cmd_closed is closed
 
 

@@ -6,11 +6,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from behaviors_rig import HANDOVER_M, HOME_M, PAYLOAD_KG, Rig
 
 from behaviors.commands import Hold, MoveTo, Resume, Stop
 from behaviors.config import ControllerConfig, Timeouts
 from behaviors.controller import ControllerOutputs
+from behaviors.testing import HANDOVER_M, HOME_M, PAYLOAD_KG
+from behaviors.testing import ControllerRig as Rig
 from perception.gestures import Gesture, GestureEvent
 
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from behaviors_rig import Rig
 
 from behaviors.commands import Stop
+from behaviors.testing import ControllerRig as Rig
 
 NAN = float("nan")
 

@@ -12,11 +12,11 @@ import math
 from dataclasses import replace
 
 import pytest
-from behaviors_rig import Rig
 
 from behaviors.config import ControllerConfig, GateThresholds
 from behaviors.gate_trackers import OnsetLift
 from behaviors.release_gate import GRAVITY_M_S2, carried_force_n
+from behaviors.testing import ControllerRig as Rig
 from perception.gestures import Gesture, GestureEvent
 
 LIGHT_KG = 0.106  # the object of the dropped episode

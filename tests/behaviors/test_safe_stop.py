@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from behaviors_rig import Rig
-from test_chart_transitions import PATHS, chart_in
 
 from behaviors.commands import Stop
 from behaviors.config import ControllerConfig, SafetyLimits
 from behaviors.states import OPERATING, ChartState
+from behaviors.testing import EVENT_PATHS, chart_in
+from behaviors.testing import ControllerRig as Rig
 
 #: Operating state -> the gripper command after a stop there (True: closed). Closed wherever
 #: the object is held or being grasped; open where a release is under way (releasing,
@@ -30,13 +30,13 @@ GRIPPER_AFTER_STOP = {
     "releasing": False,
     "verify": False,
     "regrasp": True,
-    "retreat": False,  # PATHS' retreat follows a verified handover: the gripper is empty
+    "retreat": False,  # EVENT_PATHS' retreat follows a verified handover: the gripper is empty
     "retreat_paused": False,
 }
 
 
 def test_the_table_covers_every_operating_state() -> None:
-    assert set(GRIPPER_AFTER_STOP) == {str(s) for s in OPERATING} == set(PATHS)
+    assert set(GRIPPER_AFTER_STOP) == {str(s) for s in OPERATING} == set(EVENT_PATHS)
 
 
 @pytest.mark.parametrize("state", sorted(GRIPPER_AFTER_STOP))

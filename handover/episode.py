@@ -38,6 +38,7 @@ from handover.episode_files import finish_outputs, make_out_dir, open_recorder
 from handover.episode_tracker import EpisodeTracker
 from handover.loop import Compensator, CycleProbe, HandoverLoop, rotation_from_rpy
 from handover.progress import Progress
+from handover.world.outcome import judge_state_path
 from handover.world.scenario import Scenario
 from handover.world.sim_world import build_sim_world
 from perception.detector import GestureDetector
@@ -121,7 +122,12 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
         summary = tracker.summary(loop, sim.steps * sim.period_s, wall_s)
         summary = {"scenario": scenario.name, "seed": scenario.seed, **summary}
         summary["expected"] = scenario.expect
-        summary["passed"] = summary["outcome"] == scenario.expect
+        summary["path_difference"] = judge_state_path(
+            scenario.expect_states, scenario.forbid_states, summary["states"]
+        )
+        summary["passed"] = (
+            summary["outcome"] == scenario.expect and summary["path_difference"] is None
+        )
         t_presented = world.phase_start.get("present")
         summary["t_presented"] = None if t_presented is None else round(t_presented, 4)
         summary["faults_injected"] = world.faults.injected

@@ -69,7 +69,7 @@ def table_transitions(table_md: str) -> list[Transition]:
     raises ``KeyError`` naming it."""
     states = {s.name: str(s.id) for s in HandoverChart.states_map.values()}
     events: dict[str, str] = {}
-    for event in HandoverChart.events:
+    for event in HandoverChart.events:  # type: ignore[attr-defined]  # a class-level list
         events.setdefault(event.name, str(event.id))
     rows = []
     for line in table_md.splitlines():

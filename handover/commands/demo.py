@@ -132,8 +132,10 @@ def _report(args: argparse.Namespace, summary: dict[str, Any]) -> int:
         verdict = "PASS" if summary["passed"] else "FAIL"
         latency = summary.get("release_latency_s")
         lat = f", release latency {latency * 1000:.0f} ms" if isinstance(latency, float) else ""
+        difference = summary.get("path_difference")
+        path = f"; states: {difference}" if difference else ""
         sys.stderr.write(
             f"{verdict}: {summary['scenario']}: outcome {summary['outcome']} "
-            f"(expected {summary['expected']}){lat}; summary in {summary['out_dir']}\n"
+            f"(expected {summary['expected']}){lat}{path}; summary in {summary['out_dir']}\n"
         )
     return 0 if summary["passed"] else 1

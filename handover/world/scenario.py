@@ -17,6 +17,7 @@ import numpy as np
 
 from behaviors.commands import Outcome
 from behaviors.release_gate import away_direction_xy
+from behaviors.state_path import STATE_NAMES, first_unknown_state
 from handover.config import SIM_CONFIGS, FieldError, from_mapping, load_toml
 from handover.errors import ConfigError
 from robot.sim.errors import ErrorRanges
@@ -241,7 +242,9 @@ class TakerSpec:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A complete simulated episode and the outcome it must reach."""
+    """A complete simulated episode, the outcome it must reach and, optionally, the chart
+    states it must pass through in order (``expect_states``; others may come between) and
+    those it must never enter (``forbid_states``)."""
 
     name: str
     seed: int
@@ -252,10 +255,22 @@ class Scenario:
     sensor: SensorOverrides = SensorOverrides()
     taker: TakerSpec = TakerSpec()
     faults: tuple[FaultSpec, ...] = ()
+    expect_states: tuple[str, ...] = ()  # chart state ids, in the order they are entered
+    forbid_states: tuple[str, ...] = ()  # chart state ids never to be entered
 
     def __post_init__(self) -> None:
         if not self.name:
             raise FieldError("name", self.name, "expected a non-empty name")
+        for field in ("expect_states", "forbid_states"):
+            unknown = first_unknown_state(getattr(self, field))
+            if unknown is not None:
+                i, state = unknown
+                raise FieldError(
+                    f"{field}[{i}]", state, f"no state of the chart (states: {STATE_NAMES})"
+                )
+        both = sorted(set(self.expect_states) & set(self.forbid_states))
+        if both:
+            raise FieldError("forbid_states", both[0], "also in expect_states")
         if self.seed < 0:
             raise FieldError("seed", self.seed, "expected a seed >= 0")
         if not 1.0 <= self.time_limit_s <= 600.0:

@@ -10,12 +10,13 @@ import pytest
 
 from behaviors.config import ControllerConfig, Timeouts
 from handover.cli import main
+from handover.config import SIM_CONFIGS
 from handover.episode import EpisodeOptions, run_episode
+from handover.scenario_tests import check_scenario, scenario_params
 from handover.world.scenario import (
     FaultSpec,
     grab_only_scenario,
     load_scenario,
-    shipped_scenarios,
 )
 
 
@@ -23,11 +24,11 @@ def _run(name: str) -> dict:
     return run_episode(load_scenario(name), EpisodeOptions(write=False, progress=False))
 
 
-@pytest.mark.parametrize("name", shipped_scenarios())
-def test_shipped_scenario_meets_its_expectation(name: str) -> None:
-    summary = _run(name)
+@pytest.mark.parametrize("path", scenario_params(SIM_CONFIGS / "scenarios"))
+def test_shipped_scenario_meets_its_expectation(path: Path) -> None:
+    summary = check_scenario(path)  # the outcome, and the states it states
     assert summary["outcome"] == summary["expected"], summary["states"]
-    assert summary["passed"] is True
+    assert summary["passed"] is True and summary["path_difference"] is None
     if summary["expected"] == "released":
         # The release follows the person's take, never precedes it.
         assert summary["t_take_start"] is not None

@@ -121,9 +121,14 @@ def test_pytest_scenarios_runs_a_folder_one_test_per_scenario(tmp_path: Path) ->
     (folder / "good.toml").write_text(
         _with_path("takes_it", '["present", "engaged", "releasing"]', '["transport_paused"]')
     )
-    (folder / "wrong.toml").write_text(
-        _with_path("expects_a_slip", '["present", "engaged", "slipping", "releasing"]')
+    # Grabbed 2.5 s into present: in time for the shipped 20 s present timeout, too late for
+    # the 2 s of the configuration given with --scenarios-config.
+    late = _with_path("grabs_late", '["present", "engaged", "releasing"]')
+    (folder / "late.toml").write_text(
+        late.replace("at_s = 1.0", "at_s = 2.5").replace("at_s = 1.4", "at_s = 2.9")
     )
+    config = tmp_path / "impatient.toml"
+    config.write_text("[timeouts]\npresent_s = 2.0\n")
     env = {
         **os.environ,
         "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
@@ -140,6 +145,8 @@ def test_pytest_scenarios_runs_a_folder_one_test_per_scenario(tmp_path: Path) ->
             "no:cacheprovider",
             "--scenarios",
             str(folder),
+            "--scenarios-config",
+            str(config),
             "-rA",
         ],
         cwd=tmp_path,
@@ -151,6 +158,10 @@ def test_pytest_scenarios_runs_a_folder_one_test_per_scenario(tmp_path: Path) ->
     out = run.stdout
     assert run.returncode == 1, out + run.stderr
     assert "PASSED my_scenarios/good.toml::takes_it" in out
-    assert "FAILED my_scenarios/wrong.toml::expects_a_slip" in out
-    assert "expects_a_slip: expect_states[2]: 'slipping' was not entered after 'engaged'" in out
+    assert "FAILED my_scenarios/late.toml::grabs_late" in out
+    assert (
+        "grabs_late: outcome kept (expected released); expect_states[1]: 'engaged' was not "
+        "entered after 'present' at "
+    ) in out
+    assert "from there the path went present -> retreat" in out
     assert "1 failed, 1 passed" in out

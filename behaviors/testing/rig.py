@@ -151,25 +151,33 @@ class ControllerRig:
                 return out
         raise AssertionError(f"never reached {state}; stuck in {self.state}")
 
-    def onset(self, gesture: Gesture, revision: bool = False) -> ControllerOutputs:
-        """One cycle with the detector's onset of ``gesture`` (it stays active)."""
+    def onset(
+        self, gesture: Gesture, revision: bool = False, **overrides: Any
+    ) -> ControllerOutputs:
+        """One cycle with the detector's onset of ``gesture`` (it stays active); ``overrides``
+        as in :meth:`step`."""
         self.active = gesture
-        return self.step([GestureEvent(self.t_s, "onset", gesture, revision=revision)])
+        event = GestureEvent(self.t_s, "onset", gesture, revision=revision)
+        return self.step([event], **overrides)
 
-    def offset(self, gesture: Gesture, revision: bool = False) -> ControllerOutputs:
-        """One cycle with the detector's offset of ``gesture`` (no contact from now on)."""
+    def offset(
+        self, gesture: Gesture, revision: bool = False, **overrides: Any
+    ) -> ControllerOutputs:
+        """One cycle with the detector's offset of ``gesture`` (no contact from now on);
+        ``overrides`` as in :meth:`step`."""
         self.active = Gesture.NO_CONTACT
-        return self.step([GestureEvent(self.t_s, "offset", gesture, revision=revision)])
+        event = GestureEvent(self.t_s, "offset", gesture, revision=revision)
+        return self.step([event], **overrides)
 
-    def revise(self, old: Gesture, new: Gesture) -> ControllerOutputs:
-        """The detector revises ``old`` into ``new``: offset and onset in the same cycle."""
+    def revise(self, old: Gesture, new: Gesture, **overrides: Any) -> ControllerOutputs:
+        """The detector revises ``old`` into ``new``: offset and onset in the same cycle;
+        ``overrides`` as in :meth:`step`."""
         self.active = new
-        return self.step(
-            [
-                GestureEvent(self.t_s, "offset", old, revision=True),
-                GestureEvent(self.t_s, "onset", new, revision=True),
-            ]
-        )
+        events = [
+            GestureEvent(self.t_s, "offset", old, revision=True),
+            GestureEvent(self.t_s, "onset", new, revision=True),
+        ]
+        return self.step(events, **overrides)
 
     def to_present(self) -> ControllerOutputs:
         """Acquire, carry and arrive; return the first output in ``present``."""

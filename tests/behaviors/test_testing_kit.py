@@ -32,6 +32,7 @@ from behaviors.testing import (
 from handover.config import SIM_CONFIGS
 from handover.episode import load_controller_config
 from perception.errors import ParameterError
+from perception.gestures import Gesture
 
 GOLDEN = table_transitions(TABLE_PATH.read_text())
 
@@ -203,3 +204,11 @@ def test_a_file_that_is_no_toml_or_missing_is_named(tmp_path: Path) -> None:
         load_controller_toml(bad)
     with pytest.raises(FileNotFoundError):
         load_controller_toml(tmp_path / "missing.toml")
+
+
+def test_a_gesture_event_takes_readings_for_its_cycle() -> None:
+    rig = ControllerRig()
+    rig.reach("present")
+    out = rig.onset(Gesture.GRAB, held_mass_kg=float("nan"))  # a NaN on the grab's cycle
+    assert out.state == "fault" and out.gripper_cmd_closed is True
+    assert "grab" not in out.events_sent

@@ -120,10 +120,12 @@ def test_zero_ft_sensor_and_set_payload_change_what_the_controller_reports(
         raw_before = mean(rx.getFtRawWrench)
         assert ctl.zeroFtSensor()
         assert emulator.snapshot()["ft_zero"] != [0.0] * 6
+        # The receive stream shows a command a package or two later (later under load).
+        assert _wait_for(lambda: np.linalg.norm(rx.getActualTCPForce()[:3]) < 0.5, 1.0)
         zeroed = mean(rx.getActualTCPForce)
         assert np.linalg.norm(zeroed[:3]) < 0.3  # zero at rest, within the noise
         assert ctl.setPayload(1.4, [0.0, 0.0, 0.05])
-        assert rx.getPayload() == pytest.approx(1.4)
+        assert _wait_for(lambda: rx.getPayload() == pytest.approx(1.4), 1.0)
         assert rx.getPayloadCog() == pytest.approx([0.0, 0.0, 0.05])
         snap = emulator.snapshot()
         assert snap["payload_kg"] == pytest.approx(1.4)

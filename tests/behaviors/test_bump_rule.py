@@ -6,12 +6,12 @@ import numpy as np
 
 from behaviors.bump_rule import BumpRule
 from behaviors.commands import Hold
+from behaviors.testing import ControllerRig
 from perception.gestures import Gesture
-from tests.behaviors.behaviors_rig import Rig
 
 
 def test_an_onset_within_the_motions_residual_does_not_pause_transport(
-    make_rig: type[Rig],
+    make_rig: type[ControllerRig],
 ) -> None:
     rig = make_rig(motion_cycles=5000)
     rig.run_until("transport")
@@ -26,7 +26,7 @@ def test_an_onset_within_the_motions_residual_does_not_pause_transport(
 
 
 def test_a_contact_rising_above_the_motions_residual_pauses_transport(
-    make_rig: type[Rig],
+    make_rig: type[ControllerRig],
 ) -> None:
     rig = make_rig(motion_cycles=5000)
     rig.run_until("transport")
@@ -42,7 +42,7 @@ def test_a_contact_rising_above_the_motions_residual_pauses_transport(
 
 
 def test_a_bump_pauses_a_moving_arm_at_the_bump_force_whatever_the_motion_explains(
-    make_rig: type[Rig],
+    make_rig: type[ControllerRig],
 ) -> None:
     rig = make_rig(motion_cycles=5000)
     rig.run_until("transport")

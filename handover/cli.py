@@ -3,7 +3,9 @@
 Each command module defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and
 ``run(args) -> int`` and imports its heavy dependencies (torch, pinocchio) inside ``run``
 so that ``handover --help`` stays fast. A user error (bad file, bad argument, bad value)
-becomes one line on stderr and exit code 2, never a traceback.
+becomes one line on stderr and exit code 2, never a traceback. SIGINT, SIGTERM and SIGHUP
+(to the process or its group) end a command with one line on stderr and exit code 128 + the
+signal (130, 143, 129); an episode stops safely first (:mod:`handover.signals`).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import sys
 from collections.abc import Sequence
 
 from handover.errors import USER_ERRORS
+from handover.signals import Interrupted, handled
 
 #: Command modules, in the order ``--help`` lists them.
 COMMANDS: tuple[str, ...] = (
@@ -65,10 +68,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(args._run(args))
+        with handled():
+            return int(args._run(args))
     except USER_ERRORS as exc:
         sys.stderr.write(f"handover {args.command}: error: {exc}\n")
         return 2
+    except Interrupted as exc:
+        sys.stderr.write(f"handover {args.command}: interrupted: {exc.message}\n")
+        return exc.exit_code
     except KeyboardInterrupt:
         sys.stderr.write(f"handover {args.command}: interrupted\n")
         return 130

@@ -4,7 +4,10 @@
 :meth:`~handover.loop.HandoverLoop.observe` for the start-up zeroing, then
 :meth:`~handover.loop.HandoverLoop.cycle` until the controller is done (plus a short tail) or
 the time limit, handing each cycle's record to the world (:class:`World`), the tracker, the
-progress display, the recorder and an observer, in that order.
+progress display, the recorder and an observer, in that order. A stop signal recorded by
+:mod:`handover.signals` reaches the loop as :meth:`~handover.loop.HandoverLoop.request_stop`
+on the next cycle; the episode then runs on for the stop to complete (at most
+:data:`STOP_CYCLES`) and ends.
 """
 
 from __future__ import annotations
@@ -20,11 +23,15 @@ from handover.episode_tracker import EpisodeTracker
 from handover.loop import HandoverLoop
 from handover.progress import Progress
 from handover.record.cycle import CycleRecord
+from handover.signals import stop_reason
 
 #: Cycles at rest before the controller starts, to zero the sensor (like zeroFtSensor).
 ZERO_CYCLES = 100
 #: Cycles the episode runs on after the controller finishes (the log shows the end state).
 TAIL_CYCLES = 50
+#: Cycles an episode runs on at most after a stop request (the arm decelerating to a hold:
+#: 2 s, far more than a stop from the slow speeds used near people takes).
+STOP_CYCLES = 1000
 
 #: Called after every control cycle (world and tracker updated) with the cycle's record and
 #: the controller's outputs; returning True ends the episode there (the tuner's shared
@@ -96,6 +103,8 @@ def _drive(
 ) -> None:
     backend = loop.backend
     for _ in range(ZERO_CYCLES):
+        if stop_reason() is not None:
+            return  # stopped before the controller started: nothing was commanded
         record = loop.observe()
         if recorder is not None:
             recorder.write(record)
@@ -106,8 +115,21 @@ def _drive(
     tail = -1
     overrun = False
     overruns_before = clock.overruns
+    stop_left = -1  # cycles left for a requested stop to complete (-1: none requested)
     for _ in range(int(round(time_limit_s / backend.period_s))):
+        # -- the stop-request check (a signal's request, handover.signals) --
+        stop = stop_reason() if stop_left < 0 else None
+        if stop is not None:
+            loop.request_stop(stop)
+            stop_left = STOP_CYCLES
+        elif stop_left == 0:
+            break
+        elif stop_left > 0:
+            stop_left -= 1
         record = loop.cycle(cycle_overrun=overrun, truth=truth)
+        if stop is not None:
+            tracker.stop_requested(record.t_s, stop)
+        # -- end of the stop-request check --
         if world is not None:
             world.after_cycle(record)
         outputs = loop.last_outputs

@@ -38,6 +38,7 @@ from handover.episode_files import finish_outputs, make_out_dir, open_recorder
 from handover.episode_tracker import EpisodeTracker
 from handover.loop import Compensator, HandoverLoop, rotation_from_rpy
 from handover.progress import Progress
+from handover.signals import deferred, raise_if_interrupted, stop_reason
 from handover.world.person import SimulatedPerson
 from handover.world.scenario import Scenario, away_from_robot
 from handover.world.sim_params import load_sim_params
@@ -93,42 +94,74 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
     world = SimWorld(sim, model, person, FaultSchedule(scenario.faults))
     loop = build_loop(sim, model, config, scenario.handover.position_m, rotation)
     out_dir = make_out_dir(options.out_dir, scenario.name) if options.write else None
-    recorder = open_recorder(out_dir)
     progress = Progress(options.stream if options.progress else None, scenario.name)
     clock = SimClock(sim.period_s, realtime=options.realtime)
     tracker = EpisodeTracker()
-    wall_start = time.perf_counter()
-    try:
-        drive(
-            loop,
-            clock,
-            scenario.time_limit_s,
-            tracker,
-            world,
-            recorder,
-            progress,
-            options.observer,
-        )
-        wall_s = time.perf_counter() - wall_start
-        summary = tracker.summary(loop, sim.steps * sim.period_s, wall_s)
-        summary = {"scenario": scenario.name, "seed": scenario.seed, **summary}
-        summary["expected"] = scenario.expect
-        summary["passed"] = summary["outcome"] == scenario.expect
-        t_presented = world.phase_start.get("present")
-        summary["t_presented"] = None if t_presented is None else round(t_presented, 4)
-        summary["faults_injected"] = world.faults.injected
-        summary["out_dir"] = str(out_dir) if out_dir is not None else None
-        if recorder is not None:
-            recorder.write_metadata(
-                {"summary": json.dumps(summary), "setup": episode_metadata(scenario, config)}
+    # A stop signal during the episode is a safe stop, then a complete log and summary
+    # (handover.signals): it is only recorded until the files are written.
+    with deferred():
+        recorder = open_recorder(out_dir)
+        wall_start = time.perf_counter()
+        try:
+            if recorder is not None:  # first, so that a log cut short still replays
+                recorder.write_metadata({"setup": episode_metadata(scenario, config)})
+            drive(
+                loop,
+                clock,
+                scenario.time_limit_s,
+                tracker,
+                world,
+                recorder,
+                progress,
+                options.observer,
             )
-    finally:
-        if recorder is not None:
-            recorder.close()
-        progress.close()
-    if out_dir is not None:
-        finish_outputs(out_dir, summary)
+            wall_s = time.perf_counter() - wall_start
+            summary = tracker.summary(loop, sim.steps * sim.period_s, wall_s)
+            summary = {"scenario": scenario.name, "seed": scenario.seed, **summary}
+            summary["expected"] = scenario.expect
+            summary["passed"] = summary["outcome"] == scenario.expect
+            t_presented = world.phase_start.get("present")
+            summary["t_presented"] = None if t_presented is None else round(t_presented, 4)
+            summary["faults_injected"] = world.faults.injected
+            summary["out_dir"] = str(out_dir) if out_dir is not None else None
+            signal_name = stop_reason()
+            if signal_name is not None:
+                mark_interrupted(summary, signal_name, tracker.t_stop_request)
+            if recorder is not None:
+                recorder.write_metadata({"summary": json.dumps(summary)})
+        finally:
+            if recorder is not None:
+                recorder.close()
+            progress.close()
+        if out_dir is not None:
+            finish_outputs(out_dir, summary)
+    if signal_name is not None:
+        raise_if_interrupted(interrupted_line(summary, out_dir))
     return summary
+
+
+def mark_interrupted(summary: dict[str, Any], signal_name: str, t_s: float | None) -> None:
+    """Mark ``summary`` as ended by a stop signal: ``outcome`` "interrupted" (a summary value
+    only, never a scenario's ``expect``), the chart's own outcome kept as ``outcome_at_stop``,
+    the signal's name and the episode time [s] of the cycle that took the stop request."""
+    summary["outcome_at_stop"] = summary["outcome"]
+    summary["outcome"] = "interrupted"
+    summary["passed"] = False
+    summary["interrupted_by"] = signal_name
+    summary["t_interrupted"] = t_s
+
+
+def interrupted_line(summary: dict[str, Any], out_dir: Path | None) -> str:
+    """The one line a stop signal leaves on stderr: what happened and where the files are."""
+    t_s = summary.get("t_interrupted")
+    when = f"at t = {t_s:.3f} s" if isinstance(t_s, float) else "before the controller started"
+    where = (
+        f"log {out_dir / 'episode.mcap'}, summary {out_dir / 'summary.json'}"
+        if out_dir is not None
+        else "no files written"
+    )
+    state = summary.get("final_state") or "not started"
+    return f"{summary.get('interrupted_by')} {when}: the arm stopped (chart {state}); {where}"
 
 
 def episode_metadata(scenario: Scenario, config: ControllerConfig) -> dict[str, Any]:

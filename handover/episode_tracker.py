@@ -45,6 +45,14 @@ class EpisodeTracker:
         self.t_released: float | None = None
         self.held_at_open: bool | None = None  # simulation only: did the person hold it
         self.final_state = ""
+        #: A stop requested from outside (a signal): its reason and the cycle that took it [s].
+        self.stop_reason: str | None = None
+        self.t_stop_request: float | None = None
+
+    def stop_requested(self, t_s: float, reason: str) -> None:
+        """The loop took a stop request (``HandoverLoop.request_stop``) in the cycle at ``t_s``."""
+        if self.stop_reason is None:
+            self.stop_reason, self.t_stop_request = reason, round(t_s, 4)
 
     def update(self, record: CycleRecord, state: str) -> None:
         if record.chart_state is not None:

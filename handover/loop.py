@@ -248,6 +248,7 @@ class HandoverLoop:
         self._grasp_n = 0
         self.grasp: GraspEstimate | None = None
         self.last_outputs: ControllerOutputs | None = None
+        self._stop_request: str | None = None  # request_stop's reason, for the next cycle
 
     # -- the cycle -------------------------------------------------------------------------------
     def cycle(self, cycle_overrun: bool = False, truth: TruthSource | None = None) -> CycleRecord:
@@ -263,6 +264,8 @@ class HandoverLoop:
         sensed = _NOTHING_SENSED  # until compensated (an exception before: nothing)
         events: tuple[GestureEvent, ...] = ()
         probabilities: dict[str, float] | None = None
+        if self._stop_request is not None:  # request_stop placeholder
+            self._take_stop_request(t)
         try:
             sensed = self._compensate(state, sensing.track_drift)
             if sensed.contact is not None:
@@ -318,6 +321,23 @@ class HandoverLoop:
         no finite reading was observed."""
         self.compensator.rezero()
         self.detector.reset(baseline_n=NO_CONTACT_N)
+
+    # -- the stop request (placeholder) ----------------------------------------------------------
+    def request_stop(self, reason: str) -> None:
+        """The entry point for a stop requested from outside the cycle (a signal, an operator):
+        it takes effect on the next cycle's decision and never opens the gripper.
+
+        PLACEHOLDER until the chart's own stop event lands: the next cycle faults the
+        controller with ``reason`` (the arm brakes and holds, the gripper command stays
+        closed), which is what the stop must guarantee at least."""
+        self._stop_request = f"stop requested: {reason}"
+
+    def _take_stop_request(self, t: float) -> None:
+        request, self._stop_request = self._stop_request, None
+        if request is not None:
+            self.controller.fault(t, request)
+
+    # -- end of the stop request placeholder ------------------------------------------------------
 
     # -- 2. compensate ---------------------------------------------------------------------------
     def _compensate(self, state: RobotState, track_drift: bool) -> _Sensed:

@@ -10,6 +10,10 @@ the chart and the release gate run again, offline, possibly with another configu
 - ``contact``: the recorded contact wrench as it is (compensation skipped), for logs whose
   raw stream is not trusted or not wanted.
 
+A log cut short (its writer killed before finishing it) replays up to where it ends
+(``log_end`` says where); a log of an episode stopped by a signal replays with the stop
+requested at the recorded time, so its decisions compare with the recording's.
+
 The recording is open-loop: it shows what the arm and the person did under the *recorded*
 controller. Until the replayed controller first decides differently (say, releases earlier
 under a lower threshold) the replay is exact; after that, the readings no longer answer its
@@ -33,7 +37,7 @@ from handover.drive import ZERO_CYCLES, drive
 from handover.episode import HOME_POSITION_M, build_loop, load_controller_config
 from handover.episode_tracker import EpisodeTracker
 from handover.errors import UserError
-from handover.loop import rotation_from_rpy
+from handover.loop import HandoverLoop, rotation_from_rpy
 from handover.record.cycle import CycleRecord
 from handover.record.reader import EpisodeLog, read_episode
 from robot.backend import BackendContext, RobotState
@@ -142,9 +146,13 @@ def _vec3(
 
 class _RecordedTruth:
     """The recorded person's ground truth (not the recorded gripper's) for each cycle's
-    record: a :class:`~handover.drive.World` that does nothing else."""
+    record: a :class:`~handover.drive.World` that does nothing else, except request the stop
+    of an episode a signal stopped (``stop``: the loop and the cycle time that took it)."""
 
-    def __init__(self, log: EpisodeLog) -> None:
+    def __init__(
+        self, log: EpisodeLog, stop: tuple[HandoverLoop, float, str] | None = None
+    ) -> None:
+        self._stop = stop
         self._t = np.array([t for t, _ in log.truth])
         self._truth = [
             {
@@ -163,7 +171,12 @@ class _RecordedTruth:
         return self._truth[i] if i >= 0 else None
 
     def after_cycle(self, record: CycleRecord) -> None:
-        del record  # the recording moved as it moved
+        """The recording moved as it moved; a recorded stop is requested for its cycle."""
+        if self._stop is not None:
+            loop, t_stop_s, reason = self._stop
+            if record.t_s >= t_stop_s - 1.5 * loop.backend.period_s:  # the cycle before it
+                loop.request_stop(reason)
+                self._stop = None
 
 
 def replay_episode(
@@ -198,13 +211,18 @@ def replay_episode(
         compensator=compensator,
     )
     tracker = EpisodeTracker()
-    world = _RecordedTruth(log)
+    recorded = log.summary
+    t_stop = recorded.get("t_interrupted")
+    stop = None
+    if isinstance(t_stop, int | float):
+        stop = (loop, float(t_stop), str(recorded.get("interrupted_by", "stop")))
+    world = _RecordedTruth(log, stop)
     duration_s = (backend.cycles - ZERO_CYCLES) * backend.period_s
     drive(loop, SimClock(backend.period_s), duration_s, tracker, world)
     summary: dict[str, Any] = {"scenario": meta.scenario, "source": source}
     summary.update(tracker.summary(loop, duration_s, float("nan")))
     summary.pop("rtf", None)
-    recorded = log.summary
+    summary["log_end"] = log.end
     summary["recorded"] = {
         k: recorded.get(k) for k in ("outcome", "t_release_cmd", "release_latency_s")
     }

@@ -33,6 +33,8 @@ def run(args: argparse.Namespace) -> int:
     from handover.replay import replay_episode
 
     summary = replay_episode(args.log, args.config, args.source)
+    if summary["log_end"] is not None:
+        sys.stderr.write(f"handover replay: note: {args.log}: {summary['log_end']}\n")
     if args.json:
         sys.stdout.write(json.dumps(summary, indent=2) + "\n")
         return 0

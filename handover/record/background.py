@@ -9,16 +9,17 @@ child runs the in-process :class:`~handover.record.writer.EpisodeRecorder` on th
 is byte-identical to writing in-process (a test compares them); nothing of the simulation
 depends on the child, so an episode is as deterministic as one written in-process.
 
-Failure handling: the child ignores SIGINT (the parent's ``close`` finishes the file after a
-Ctrl-C); if the parent dies, the pipe's end-of-file makes the child finish the file; an error
-in the child (disk full) reaches the parent as :class:`~handover.errors.WriterProcessError`
-on the next batch or at ``close``.
+Failure handling: the child ignores the stop signals (SIGINT, SIGTERM, SIGHUP: a terminal,
+``timeout`` or systemd signal the whole process group, and the parent's safe stop then
+finishes the file with ``close``); if the parent dies, the pipe's end-of-file makes the child
+finish the file (summary, index, footer) and exit, so it never outlives its parent's work; an
+error in the child (disk full) reaches the parent as
+:class:`~handover.errors.WriterProcessError` on the next batch or at ``close``.
 """
 
 from __future__ import annotations
 
 import multiprocessing
-import signal
 from collections.abc import Mapping
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -28,6 +29,7 @@ import numpy as np
 
 from handover.errors import WriterProcessError
 from handover.record.cycle import CycleRecord
+from handover.signals import ignore_in_child
 
 #: Cycles per message to the child: 0.5 s of the loop, about 40 KB pickled.
 BATCH_CYCLES = 250
@@ -89,7 +91,7 @@ def unpack(row: tuple[Any, ...]) -> CycleRecord:
 
 def _serve(conn: Connection, parent_end: Connection | None, path: str, fast_append: bool) -> None:
     """The child: write what arrives until ``close`` or the parent's end of file."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    ignore_in_child()
     if parent_end is not None:
         parent_end.close()  # a forked child holds a copy: without this, no EOF if the parent dies
     from handover.record.writer import EpisodeRecorder

@@ -1,0 +1,167 @@
+"""Stop signals on a running demo, as ``timeout``, systemd or a terminal send them: a safe stop,
+a complete and replayable log, an ``interrupted`` summary and exit 128 + the signal; and a
+SIGKILLed episode's log still read by ``handover replay``."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from handover.record.reader import read_episode
+
+ROOT = Path(__file__).resolve().parents[2]
+
+#: A person who holds on and never takes the object: the arm holds it for two minutes, so a
+#: signal finds the gripper closed on the object, in a state the release gate watches.
+LONG_GRAB = """\
+name = "long_grab"
+seed = 3
+time_limit_s = 300.0
+expect = "kept"
+
+[payload]
+mass_kg = 0.5
+
+[handover]
+position_m = [0.45, -0.35, 0.35]
+
+[[taker.actions]]
+at_s = 1.0
+gesture = "grab"
+force_n = 8.0
+duration_s = 120.0
+"""
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
+    env["MPLBACKEND"] = "Agg"
+    return env
+
+
+def _handover(*args: str) -> list[str]:
+    return [sys.executable, "-m", "handover", *args]
+
+
+def _start_demo(tmp_path: Path, out: Path) -> subprocess.Popen[str]:
+    """A demo in its own process group (as a terminal or systemd runs it), once its arm holds
+    the object out to the person who has grabbed it."""
+    scenario = tmp_path / "long_grab.toml"
+    scenario.write_text(LONG_GRAB)
+    proc = subprocess.Popen(
+        _handover("demo", "--scenario", str(scenario), "--out", str(out)),
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+        env=_env(),
+        start_new_session=True,
+    )
+    assert proc.stderr is not None
+    for line in proc.stderr:
+        if "-> engaged" in line:
+            return proc
+    proc.wait(timeout=60)
+    raise AssertionError(f"the demo ended before engaging (exit {proc.returncode})")
+
+
+def _group_gone(pgid: int, timeout_s: float = 10.0) -> bool:
+    """True once no process of the group is left (the writer child included)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.parametrize(
+    ("signum", "to_group", "code"),
+    [
+        (signal.SIGINT, True, 130),
+        (signal.SIGTERM, True, 143),
+        (signal.SIGTERM, False, 143),
+    ],
+    ids=["SIGINT-group", "SIGTERM-group", "SIGTERM-parent"],
+)
+def test_a_stop_signal_stops_safely_and_completes_log_and_summary(
+    tmp_path: Path, signum: signal.Signals, to_group: bool, code: int
+) -> None:
+    out = tmp_path / "run"
+    proc = _start_demo(tmp_path, out)
+    (os.killpg if to_group else os.kill)(proc.pid, signum)
+    assert proc.stderr is not None
+    rest = proc.stderr.read()
+    assert proc.wait(timeout=120) == code
+    assert _group_gone(proc.pid), "a process of the demo (the log writer?) was left running"
+    last = rest.strip().splitlines()[-1]
+    assert last.startswith("handover demo: interrupted: ")
+    assert signum.name in last and str(out / "episode.mcap") in last
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "interrupted"
+    assert summary["interrupted_by"] == signum.name
+    t_stop = summary["t_interrupted"]
+    assert isinstance(t_stop, float) and t_stop > summary["t_presented"]
+
+    with (out / "episode.mcap").open("rb") as stream:  # summary, index and footer written
+        assert make_reader(stream).get_summary() is not None
+    log = read_episode(out / "episode.mcap")
+    assert log.end is None
+    assert log.summary["outcome"] == "interrupted"
+    assert "setup" in log.metadata
+    assert log.duration_s >= t_stop
+    # The object was held when the signal came: no open command from then on.
+    standing = log.gripper_cmd_closed[log.gripper_t_s <= t_stop]
+    assert standing.size and bool(standing[-1])
+    assert bool(log.gripper_cmd_closed[log.gripper_t_s >= t_stop].all())
+    if signum is not signal.SIGINT:
+        return  # replayed once: the same log whatever the signal
+
+    replay = subprocess.run(
+        _handover("replay", str(out / "episode.mcap"), "--json"),
+        capture_output=True,
+        text=True,
+        env=_env(),
+        timeout=300,
+    )
+    assert replay.returncode == 0, replay.stderr
+    replayed = json.loads(replay.stdout)
+    assert replayed["recorded"]["outcome"] == "interrupted"
+    assert replayed["same_decisions"] is True
+    assert replayed["log_end"] is None
+
+
+def test_a_sigkilled_episode_log_is_read_by_replay(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = _start_demo(tmp_path, out)
+    time.sleep(1.0)  # some chunks reach the disk after the setup record
+    os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.wait(timeout=60) == -signal.SIGKILL
+    assert _group_gone(proc.pid)
+    assert not (out / "summary.json").exists()
+
+    log = read_episode(out / "episode.mcap")
+    assert log.end is not None and "ends at byte" in log.end
+    assert "setup" in log.metadata and not log.summary
+    assert len(log.t_s) > 0
+    replay = subprocess.run(
+        _handover("replay", str(out / "episode.mcap"), "--json"),
+        capture_output=True,
+        text=True,
+        env=_env(),
+        timeout=300,
+    )
+    assert replay.returncode == 0, replay.stderr
+    assert "ends at byte" in replay.stderr
+    assert json.loads(replay.stdout)["log_end"] == log.end

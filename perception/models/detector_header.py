@@ -16,6 +16,7 @@ has, which the torch module (:mod:`perception.models.detector_net`) and the nump
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -24,6 +25,15 @@ from perception.gestures import LABELS
 
 FORMAT = "haptic-handover/detector-model"
 VERSION = 1
+
+#: What a model file's header may ask for, at most: the window [samples], the layers, the
+#: channels and kernel of a layer, the sample rate [Hz] (the detector's buffers and the
+#: network's work follow from these, so a file cannot ask for gigabytes).
+MAX_WINDOW_SAMPLES = 10_000
+MAX_LAYERS = 16
+MAX_LAYER_CHANNELS = 1024
+MAX_KERNEL = 255
+MAX_SAMPLE_RATE_HZ = 20_000.0
 
 
 @dataclass(frozen=True)
@@ -63,11 +73,37 @@ class DetectorModelHeader:
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2, sort_keys=True)
 
+    def check_limits(self) -> None:
+        """Raise ParameterError if the header asks for more than the stated limits
+        (:data:`MAX_WINDOW_SAMPLES` and the others) or for a rate that is not a number."""
+        arch = self.architecture
+        if not (
+            math.isfinite(self.sample_rate_hz) and 0 < self.sample_rate_hz <= MAX_SAMPLE_RATE_HZ
+        ):
+            raise ParameterError(
+                "sample_rate_hz", self.sample_rate_hz, f"expected 0-{MAX_SAMPLE_RATE_HZ:g} Hz"
+            )
+        if not 1 <= self.window_samples <= MAX_WINDOW_SAMPLES:
+            raise ParameterError(
+                "window_samples", self.window_samples, f"expected 1-{MAX_WINDOW_SAMPLES}"
+            )
+        if not (math.isfinite(self.hop_s) and 0 < self.hop_s <= 10.0):
+            raise ParameterError("hop_s", self.hop_s, "expected 0-10 s")
+        if len(arch.channels) > MAX_LAYERS:
+            raise ParameterError("channels", len(arch.channels), f"at most {MAX_LAYERS} layers")
+        if max(arch.channels) > MAX_LAYER_CHANNELS:
+            raise ParameterError("channels", arch.channels, f"at most {MAX_LAYER_CHANNELS}")
+        if max(arch.kernels) > MAX_KERNEL or max(arch.strides) > self.window_samples:
+            raise ParameterError(
+                "kernels", arch.kernels, f"kernels <= {MAX_KERNEL}, strides <= the window"
+            )
+
     @classmethod
     def from_json(cls, text: str) -> DetectorModelHeader:
+        """The header of a model file's JSON text, checked against the stated limits."""
         d = json.loads(text)
         arch = d.pop("architecture")
-        return cls(
+        header = cls(
             labels=tuple(d.pop("labels")),
             sample_rate_hz=float(d.pop("sample_rate_hz")),
             window_samples=int(d.pop("window_samples")),
@@ -83,6 +119,8 @@ class DetectorModelHeader:
             training=dict(d.pop("training")),
             accuracy=dict(d.pop("accuracy")),
         )
+        header.check_limits()
+        return header
 
 
 def conv_padding(kernel: int) -> int:

@@ -207,7 +207,13 @@ class DetectorModel:
                     f"{p}: not a readable model file ({type(exc).__name__})"
                 ) from exc
         except Exception as exc:  # zip, pickle and buffer errors of a damaged file
-            raise ModelFileError(f"{p}: not a readable model file ({type(exc).__name__})") from exc
+            raise ModelFileError(f"{p}: not a readable model file ({exc})") from exc
+        return cls.from_payload(p, payload)
+
+    @classmethod
+    def from_payload(cls, p: Path, payload: object) -> DetectorModel:
+        """The model of a model file's contents (``payload``, read from ``p``); raises
+        ModelFileError if they are not a detector model of this format."""
         if not isinstance(payload, dict) or payload.get("format") != FORMAT:
             raise ModelFileError(f"{p}: not a detector model file (format {FORMAT!r} expected)")
         if payload.get("version") != VERSION:

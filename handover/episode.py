@@ -24,16 +24,16 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Protocol, TextIO
 
 import numpy as np
 import pinocchio as pin
 
 from behaviors.config import ControllerConfig
 from behaviors.controller import HandoverController
-from handover.clock import SimClock
+from handover.clock import LoopClock, SimClock
 from handover.config import SIM_CONFIGS, load_dataclass
-from handover.drive import CycleObserver, drive
+from handover.drive import CycleObserver, World, drive
 from handover.episode_files import finish_outputs, make_out_dir, open_recorder
 from handover.episode_tracker import EpisodeTracker
 from handover.loop import Compensator, HandoverLoop, rotation_from_rpy
@@ -71,6 +71,19 @@ class EpisodeOptions:
     #: and the controller's outputs; returning True ends the episode there (the tuner's
     #: shared reference episodes). It only reads: the episode up to the stop is unchanged.
     observer: CycleObserver | None = field(default=None, repr=False, compare=False)
+    #: Draw timeline.png (with ``write``); the fault soak writes only the log and summary.
+    plot: bool = True
+    #: The fault soak's hook (benchmarks and tests only): wraps the world and the clock to
+    #: inject a fault at a chart state (handover.world.fault_injection.StateFaultInjector).
+    injector: FaultInjector | None = field(default=None, repr=False, compare=False)
+
+
+class FaultInjector(Protocol):
+    """What ``EpisodeOptions.injector`` is: it returns the world and clock to run with."""
+
+    def attach(
+        self, sim: SimUR5e, loop: HandoverLoop, world: World, clock: LoopClock
+    ) -> tuple[World, LoopClock]: ...
 
 
 def load_controller_config(path: Path | None) -> ControllerConfig:
@@ -91,11 +104,14 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
     sim = SimUR5e(params, payload_truth(scenario), sim_rng, q_home)
     away = away_from_robot(scenario.handover.position_m, "handover.position_m")
     person = SimulatedPerson(scenario.taker, person_rng, scenario.payload.mass_kg, away)
-    world = SimWorld(sim, model, person, FaultSchedule(scenario.faults))
+    sim_world = SimWorld(sim, model, person, FaultSchedule(scenario.faults))
     loop = build_loop(sim, model, config, scenario.handover.position_m, rotation)
     out_dir = make_out_dir(options.out_dir, scenario.name) if options.write else None
     progress = Progress(options.stream if options.progress else None, scenario.name)
-    clock = SimClock(sim.period_s, realtime=options.realtime)
+    world: World = sim_world
+    clock: LoopClock = SimClock(sim.period_s, realtime=options.realtime)
+    if options.injector is not None:  # the fault soak's hook
+        world, clock = options.injector.attach(sim, loop, world, clock)
     tracker = EpisodeTracker()
     # A stop signal during the episode is a safe stop, then a complete log and summary
     # (handover.signals): it is only recorded until the files are written.
@@ -120,9 +136,9 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
             summary = {"scenario": scenario.name, "seed": scenario.seed, **summary}
             summary["expected"] = scenario.expect
             summary["passed"] = summary["outcome"] == scenario.expect
-            t_presented = world.phase_start.get("present")
+            t_presented = sim_world.phase_start.get("present")
             summary["t_presented"] = None if t_presented is None else round(t_presented, 4)
-            summary["faults_injected"] = world.faults.injected
+            summary["faults_injected"] = sim_world.faults.injected
             summary["out_dir"] = str(out_dir) if out_dir is not None else None
             signal_name = stop_reason()
             if signal_name is not None:
@@ -134,7 +150,7 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
                 recorder.close()
             progress.close()
         if out_dir is not None:
-            finish_outputs(out_dir, summary)
+            finish_outputs(out_dir, summary, plot=options.plot)
     if signal_name is not None:
         raise_if_interrupted(interrupted_line(summary, out_dir))
     return summary

@@ -33,9 +33,11 @@ def open_recorder(out_dir: Path | None, start_method: str | None = None) -> Any:
     return EpisodeRecorder(out_dir / "episode.mcap", start_method=start_method)
 
 
-def finish_outputs(out_dir: Path, summary: dict[str, Any]) -> None:
-    """Write ``summary.json`` and the timeline PNG beside the episode's MCAP."""
+def finish_outputs(out_dir: Path, summary: dict[str, Any], plot: bool = True) -> None:
+    """Write ``summary.json`` and (``plot``) the timeline PNG beside the episode's MCAP."""
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if not plot:
+        return
     from handover.record.reader import read_episode
     from handover.record.timeline import plot_timeline
 

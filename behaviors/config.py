@@ -97,7 +97,10 @@ class GateThresholds:
     min_lift_n: float = 2.0  # [N] lift gained since the grab's onset, at least this much
     max_push_n: float = 1.0  # [N] the lift counts only while pushed towards the robot by less
     max_push_per_lift: float = 0.5  # [1] ... or by less than this share of the lift
-    max_carry_per_weight: float = 1.2  # [1] the carried force counts up to this x the weight
+    max_carry_per_weight: float = field(  # [1] the carried force counts up to this x the weight
+        default=1.2,
+        metadata={"allow_inf": True},  # inf: no limit
+    )
     onset_lift_cap_n: float = 1.0  # [N] at most this much of the onset's lift is discounted
     onset_window_s: float = 0.2  # [s] the onset is the highest lift read within this
     fast_lift_n: float = 1.0  # [N] a lift this high counts if it rose fast:
@@ -267,6 +270,69 @@ class SpeedLimits:
             )
 
 
+#: Physical upper bounds of the configuration's numbers (dotted field: most, unit and why),
+#: checked by :class:`ControllerConfig` (the lower bounds are each class's own): a value past
+#: one is a typo, or asks for what the arm, its sensor or a person near it cannot give.
+_SENSOR_N = "N: the wrist sensor's range per axis"
+UPPER_BOUNDS: dict[str, tuple[float, str]] = {
+    "gate.min_pull_n": (50.0, _SENSOR_N),
+    "gate.dwell_s": (1.0, "s"),
+    "gate.min_lift_n": (50.0, _SENSOR_N),
+    "gate.max_push_n": (50.0, _SENSOR_N),
+    "gate.onset_lift_cap_n": (50.0, _SENSOR_N),
+    "gate.onset_window_s": (2.0, "s"),
+    "gate.fast_lift_n": (50.0, _SENSOR_N),
+    "gate.fast_rise_n": (50.0, _SENSOR_N),
+    "gate.fast_window_s": (1.0, "s"),
+    "gate.sensor_step_k": (100.0, "x the step's RMS"),
+    "gate.sensor_step_min_n": (50.0, _SENSOR_N),
+    "gestures.grace_s": (5.0, "s"),
+    "timeouts.acquire_s": (600.0, "s: the longest episode"),
+    "timeouts.present_s": (600.0, "s: the longest episode"),
+    "timeouts.release_s": (60.0, "s"),
+    "timeouts.verify_s": (60.0, "s"),
+    "timeouts.regrasp_s": (60.0, "s"),
+    "timeouts.paused_s": (600.0, "s: the longest episode"),
+    "acquire.min_mass_kg": (5.0, "kg: the UR5e's payload"),
+    "acquire.settle_s": (10.0, "s"),
+    "verify.settle_s": (10.0, "s"),
+    "bump.force_n": (50.0, _SENSOR_N),
+    "bump.clear_force_n": (50.0, _SENSOR_N),
+    "bump.clear_s": (60.0, "s"),
+    "bump.max_bumps": (100, "bumps"),
+    "cue.max_cues": (100, "taps"),
+    "cue.min_force_n": (50.0, _SENSOR_N),
+    "safety.sensor_force_range_n": (1000.0, "N"),
+    "safety.sensor_torque_range_nm": (100.0, "Nm"),
+    "safety.frozen_cycles_max": (500, "cycles: 1 s at 500 Hz"),
+    "safety.overrun_cycles_max": (50, "cycles"),
+    "present.rezero_settle_s": (10.0, "s"),
+    "present.rezero_max_force_n": (50.0, _SENSOR_N),
+    "speeds.max_acceleration_rad_s2": (40.0, "rad/s^2"),
+    "speeds.max_jerk_rad_s3": (2000.0, "rad/s^3"),
+}
+#: ISO/TS 15066's quasi-static contact limit for a hand [N]: the force limit never above it.
+HAND_CONTACT_LIMIT_N = 140.0
+
+
+def _check_upper_bounds(config: ControllerConfig) -> None:
+    for dotted, (most, unit) in UPPER_BOUNDS.items():
+        section, name = dotted.split(".")
+        value = getattr(getattr(config, section), name)
+        if value > most:
+            raise ParameterError(dotted, value, f"expected at most {most:g} {unit}")
+    safety = config.safety
+    reach_n = safety.sensor_force_range_n * math.sqrt(3.0)  # the largest force it can read
+    most = min(HAND_CONTACT_LIMIT_N, reach_n)
+    if safety.force_limit_n > most:
+        raise ParameterError(
+            "safety.force_limit_n",
+            safety.force_limit_n,
+            f"expected at most {most:.1f} N (ISO/TS 15066's {HAND_CONTACT_LIMIT_N:g} N for a "
+            f"hand, and the {reach_n:.1f} N the sensor can read at all)",
+        )
+
+
 @dataclass(frozen=True, slots=True)
 class ControllerConfig:
     """Everything the handover controller reads; ``sim_configs/controller.toml`` mirrors it.
@@ -299,3 +365,4 @@ class ControllerConfig:
             raise ParameterError(
                 "bump.force_n", self.bump.force_n, "must be below safety.force_limit_n"
             )
+        _check_upper_bounds(self)

@@ -11,6 +11,9 @@ disturbances (short spikes and freezes, small bias steps) and their drops (must 
 faults between the two; logs unreadable afterwards (must be 0); the machine's load.
 
     .venv/bin/python benchmarks/bench_fault_soak.py [--episodes 2000] [--seed 13] [--workers 2]
+
+SIGINT or SIGTERM stops it early: the episodes under way finish, and the report covers the
+episodes done.
 """
 
 from __future__ import annotations
@@ -20,11 +23,12 @@ import collections
 import multiprocessing
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +44,7 @@ _ROOT: Path | None = None
 def _init(root: Path) -> None:
     global _POPULATION, _ROOT
     _POPULATION, _ROOT = load_population(None), root
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; episodes run out
 
 
 def run_one(task: tuple[int, int]) -> dict[str, Any]:
@@ -81,30 +86,38 @@ def main() -> None:
     rows: list[dict[str, Any]] = []
     context = multiprocessing.get_context("forkserver")
     tasks = [(i, args.seed) for i in range(args.episodes)]
+    stopped = False
+    # SIGINT or SIGTERM ends the soak early with the report of the episodes done.
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    pool = ProcessPoolExecutor(args.workers, context, _init, (root,))
     try:  # an executor's workers may start processes of their own (each log's writer)
-        with ProcessPoolExecutor(args.workers, context, _init, (root,)) as pool:
-            for row in pool.map(run_one, tasks, chunksize=4):
-                rows.append(row)
-                v = row["verdict"]
-                if v.unsafe_opens or v.missed or v.dropped or row["log_problem"]:
-                    print(
-                        f"  episode {row['index']}: {row['fault'].label()} -> "
-                        f"{row['outcome']} ({v.final_state}; {row['fault_reason']}); "
-                        f"unsafe opens {v.unsafe_opens}, missed {v.missed}, "
-                        f"log {row['log_problem']}",
-                        flush=True,
-                    )
-                if len(rows) % 100 == 0:
-                    print(
-                        f"  {len(rows)}/{args.episodes} episodes, "
-                        f"{time.perf_counter() - start:.0f} s",
-                        flush=True,
-                    )
+        futures = [pool.submit(run_one, task) for task in tasks]
+        for future in as_completed(futures):
+            row = future.result()
+            rows.append(row)
+            v = row["verdict"]
+            if v.unsafe_opens or v.missed or v.dropped or row["log_problem"]:
+                print(
+                    f"  episode {row['index']}: {row['fault'].label()} -> "
+                    f"{row['outcome']} ({v.final_state}; {row['fault_reason']}); "
+                    f"unsafe opens {v.unsafe_opens}, missed {v.missed}, "
+                    f"log {row['log_problem']}",
+                    flush=True,
+                )
+            if len(rows) % 100 == 0:
+                print(
+                    f"  {len(rows)}/{args.episodes} episodes, {time.perf_counter() - start:.0f} s",
+                    flush=True,
+                )
+    except KeyboardInterrupt:
+        stopped = True
+        print(f"  stopped by a signal after {len(rows)} episodes", flush=True)
     finally:
+        pool.shutdown(wait=True, cancel_futures=True)
         shutil.rmtree(root, ignore_errors=True)
     wall_s = time.perf_counter() - start
     load_after = os.getloadavg()
-    _report(rows, args, wall_s, load_before, load_after, commit)
+    _report(rows, args, wall_s, load_before, load_after, commit, stopped)
 
 
 def _report(
@@ -114,6 +127,7 @@ def _report(
     load_before: tuple[float, float, float],
     load_after: tuple[float, float, float],
     commit: str,
+    stopped: bool = False,
 ) -> None:
     injected = [r for r in rows if r["verdict"].injected]
     by_class: dict[str, list[dict[str, Any]]] = collections.defaultdict(list)
@@ -123,7 +137,8 @@ def _report(
     per_kind = collections.Counter(r["fault"].kind for r in injected)
     per_state = collections.Counter(str(r["fault"].state) for r in injected)
     print(
-        f"\nfault soak: {len(rows)} episodes of takers seed {args.seed} "
+        f"\nfault soak: {len(rows)} episodes of takers seed {args.seed}"
+        f"{f' (stopped early, of {args.episodes})' if stopped else ''} "
         f"({time.strftime('%Y-%m-%d')}, commit {commit}), {args.workers} workers, "
         f"{wall_s / 60:.1f} min; load average {load_before[0]:.1f} before, "
         f"{load_after[0]:.1f} after (1 min), {load_after[2]:.1f} (15 min)"

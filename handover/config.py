@@ -7,6 +7,11 @@ path (``taker.actions[2].force_n``) and what was expected. Range checks live in 
 dataclass's ``__post_init__`` (raising ``ValueError`` or a layer's ``ParameterError``) and are
 reported the same way.
 
+A file is checked before it is parsed (missing, a folder, unreadable, larger than
+:data:`MAX_FILE_B`, not UTF-8 text, TOML syntax), and every number after: a float must be
+finite (TOML allows ``nan`` and ``inf``); a field whose dataclass field has
+``metadata={"allow_inf": True}`` may be infinite (a limit that can be "none"), never NaN.
+
 Supported field types: ``bool``, ``int``, ``float`` (ints accepted), ``str``, ``Literal[...]``,
 ``tuple[float, ...]`` / ``tuple[float, float, float]``, nested dataclasses, ``tuple[D, ...]``
 of dataclasses (TOML arrays of tables), ``X | None``.
@@ -15,6 +20,7 @@ of dataclasses (TOML arrays of tables), ``X | None``.
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import types
 import typing
@@ -41,16 +47,45 @@ class FieldError(ValueError):
         super().__init__(f"{field}: {reason}")
 
 
-def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; a missing or malformed file raises ConfigError naming it."""
+#: The largest configuration or scenario file read [bytes] (the shipped ones are a few KB).
+MAX_FILE_B = 1_000_000
+
+
+def read_text_file(path: str | Path, what: str = "file") -> str:
+    """The UTF-8 text of ``path``; ConfigError (naming the file) if it is missing, a folder,
+    unreadable, larger than :data:`MAX_FILE_B` or not UTF-8 text."""
     p = Path(path)
     try:
+        if p.is_dir():
+            raise ConfigError(str(p), "(file)", f"is a folder, expected a {what}")
         with p.open("rb") as fh:
-            return tomllib.load(fh)
+            data = fh.read(MAX_FILE_B + 1)
     except FileNotFoundError:
         raise ConfigError(str(p), "(file)", "no such file") from None
+    except OSError as exc:
+        raise ConfigError(str(p), "(file)", f"cannot read: {exc.strerror or exc}") from None
+    if len(data) > MAX_FILE_B:
+        raise ConfigError(str(p), "(file)", f"larger than {MAX_FILE_B} bytes: not a {what}")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise ConfigError(
+            str(p),
+            f"(line {line})",
+            f"not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}); "
+            f"expected a {what}",
+        ) from None
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file; a missing, unreadable or malformed file raises ConfigError naming it
+    (the line and column of a syntax error)."""
+    text = read_text_file(path, "TOML file")
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(str(p), "(syntax)", str(exc)) from None
+        raise ConfigError(str(path), "(syntax)", str(exc)) from None
 
 
 def load_dataclass(cls: type[T], path: str | Path, section: str | None = None) -> T:
@@ -87,7 +122,8 @@ def from_mapping(cls: type[T], data: Any, source: str = "", prefix: str = "") ->
             if no_default:
                 raise ConfigError(source, path, "missing required field")
             continue
-        kwargs[name] = _convert(hints[name], data[name], source, path)
+        allow_inf = bool(field.metadata.get("allow_inf", False))
+        kwargs[name] = _convert(hints[name], data[name], source, path, allow_inf)
     try:
         return cls(**kwargs)
     except ConfigError:
@@ -102,7 +138,7 @@ def from_mapping(cls: type[T], data: Any, source: str = "", prefix: str = "") ->
         raise ConfigError(source, prefix or "(top)", reason) from None
 
 
-def _convert(tp: Any, value: Any, source: str, path: str) -> Any:
+def _convert(tp: Any, value: Any, source: str, path: str, allow_inf: bool = False) -> Any:
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
     if origin in (typing.Union, types.UnionType):
@@ -110,10 +146,10 @@ def _convert(tp: Any, value: Any, source: str, path: str) -> Any:
         if value is None and len(non_none) < len(args):
             return None
         if len(non_none) == 1:
-            return _convert(non_none[0], value, source, path)
+            return _convert(non_none[0], value, source, path, allow_inf)
         for candidate in non_none:
             try:
-                return _convert(candidate, value, source, path)
+                return _convert(candidate, value, source, path, allow_inf)
             except ConfigError:
                 continue
         raise ConfigError(source, path, f"expected {tp}, got {_kind(value)}")
@@ -142,7 +178,10 @@ def _convert(tp: Any, value: Any, source: str, path: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(source, path, f"expected a number, got {_kind(value)}")
-        return float(value)
+        number = float(value)
+        if math.isnan(number) or (math.isinf(number) and not allow_inf):
+            raise ConfigError(source, path, f"expected a finite number, got {value!r}")
+        return number
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(source, path, f"expected an integer, got {_kind(value)}")

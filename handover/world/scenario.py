@@ -8,10 +8,11 @@ no_show) and fails with the file, the field and the reason before the episode st
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -19,6 +20,9 @@ from behaviors.commands import Outcome
 from behaviors.release_gate import away_direction_xy
 from handover.config import SIM_CONFIGS, FieldError, from_mapping, load_toml
 from handover.errors import ConfigError
+
+if TYPE_CHECKING:
+    from robot.model import UR5eModel
 
 Phase = Literal["present", "transport"]
 ActionGesture = Literal[
@@ -51,6 +55,53 @@ _ALLOWED: dict[str, tuple[str, ...]] = {
 }
 _OPTIONAL_FIELDS = ("force_n", "direction", "duration_s", "point_m", "share", "rise_s")
 
+# -- physical bounds of the scenario's numbers (checked at load, with the file and field) --
+#: The longest scenario time [s] (a time limit's bound): a time past it never comes.
+MAX_TIME_S = 600.0
+#: How far from the flange a touch lands or the centre of mass lies [m], per coordinate.
+MAX_OBJECT_EXTENT_M = 0.3
+#: The largest injected sensor fault [N]: ten times the wrist sensor's +-50 N range (beyond
+#: its range a reading only saturates).
+MAX_FAULT_MAGNITUDE_N = 500.0
+#: The handover pose's horizontal distance from the base's vertical axis, at least [m]: on
+#: that axis the shoulder is singular and the person has no side to stand on.
+MIN_AXIS_DISTANCE_M = 0.15
+
+
+def check_reachable(
+    position_m: tuple[float, float, float], rpy: tuple[float, float, float]
+) -> None:
+    """Raise FieldError (``position_m``) unless the UR5e's flange reaches ``position_m``
+    [m, base frame] with the orientation ``rpy`` [rad] within its joint limits (the IK the
+    episode uses, from its home seed; about 2 ms, once per pose)."""
+    reason = _unreachable(tuple(position_m), tuple(rpy))
+    if reason is not None:
+        raise FieldError("position_m", position_m, reason)
+
+
+@functools.lru_cache(maxsize=64)
+def _unreachable(position_m: tuple[float, ...], rpy: tuple[float, ...]) -> str | None:
+    import pinocchio as pin
+
+    from handover.episode import HOME_SEED_RAD
+    from robot.errors import RobotUserError
+    from robot.ik import solve_ik
+
+    try:
+        solve_ik(
+            _arm_model(), pin.SE3(pin.rpy.rpyToMatrix(*rpy), np.array(position_m)), HOME_SEED_RAD
+        )
+    except RobotUserError as exc:
+        return f"not reachable by the UR5e's flange ({exc})"
+    return None
+
+
+@functools.lru_cache(maxsize=1)
+def _arm_model() -> UR5eModel:
+    from robot.model import ROBOTIQ_2F85, UR5eModel
+
+    return UR5eModel(tool=ROBOTIQ_2F85)
+
 
 @dataclass(frozen=True)
 class PayloadSpec:
@@ -62,7 +113,7 @@ class PayloadSpec:
     def __post_init__(self) -> None:
         if not 0.0 < self.mass_kg <= 5.0:
             raise FieldError("mass_kg", self.mass_kg, "expected 0 < mass_kg <= 5 (UR5e payload)")
-        if any(abs(c) > 0.3 for c in self.com_m):
+        if not all(abs(c) <= MAX_OBJECT_EXTENT_M for c in self.com_m):  # NaN fails too
             raise FieldError("com_m", self.com_m, "each coordinate must be within 0.3 m")
 
 
@@ -82,6 +133,19 @@ class HandoverSpec:
                 f"distance {reach:.2f} m from the base, expected 0.2-0.8",
             )
         away_from_robot(self.position_m, "position_m")
+        off_axis = math.hypot(self.position_m[0], self.position_m[1])
+        if not off_axis >= MIN_AXIS_DISTANCE_M:
+            raise FieldError(
+                "position_m",
+                self.position_m,
+                f"{off_axis:.3f} m from the base's vertical axis, expected at least "
+                f"{MIN_AXIS_DISTANCE_M} m (the shoulder is singular on it)",
+            )
+        if not all(abs(a) <= 2.0 * math.pi for a in self.orientation_rpy):
+            raise FieldError(
+                "orientation_rpy", self.orientation_rpy, "expected angles within +-2 pi rad"
+            )
+        check_reachable(self.position_m, self.orientation_rpy)
 
 
 def away_from_robot(position_base_m: tuple[float, float, float], name: str) -> np.ndarray:
@@ -131,8 +195,14 @@ class TakerAction:
     rise_s: float | None = None
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.at_s) and self.at_s >= 0.0):
-            raise FieldError("at_s", self.at_s, "expected a time >= 0 s")
+        if not (math.isfinite(self.at_s) and 0.0 <= self.at_s <= MAX_TIME_S):
+            raise FieldError("at_s", self.at_s, f"expected a time of 0-{MAX_TIME_S:g} s")
+        if self.point_m is not None and not all(
+            abs(c) <= MAX_OBJECT_EXTENT_M for c in self.point_m
+        ):
+            raise FieldError(
+                "point_m", self.point_m, f"each coordinate must be within {MAX_OBJECT_EXTENT_M} m"
+            )
         for name in _REQUIRED[self.gesture]:
             if getattr(self, name) is None:
                 raise FieldError(name, None, f"required for gesture {self.gesture!r}")
@@ -170,12 +240,16 @@ class FaultSpec:
     magnitude: float = 0.0  # N for spike, bias_jump and saturate; unused otherwise
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.at_s) and self.at_s >= 0.0):
-            raise FieldError("at_s", self.at_s, "expected a time >= 0 s")
+        if not (math.isfinite(self.at_s) and 0.0 <= self.at_s <= MAX_TIME_S):
+            raise FieldError("at_s", self.at_s, f"expected a time of 0-{MAX_TIME_S:g} s")
         if not 0.0 < self.duration_s <= 60.0:
             raise FieldError("duration_s", self.duration_s, "expected 0 < duration_s <= 60 s")
-        if not math.isfinite(self.magnitude):
-            raise FieldError("magnitude", self.magnitude, "expected a finite number")
+        if not abs(self.magnitude) <= MAX_FAULT_MAGNITUDE_N:  # NaN fails too
+            raise FieldError(
+                "magnitude",
+                self.magnitude,
+                f"expected at most {MAX_FAULT_MAGNITUDE_N:g} N either way (10 x the sensor range)",
+            )
 
 
 @dataclass(frozen=True)

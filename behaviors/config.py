@@ -271,22 +271,23 @@ class SpeedLimits:
 
 
 #: Physical upper bounds of the configuration's numbers (dotted field: most, unit and why),
-#: checked by :class:`ControllerConfig` (the lower bounds are each class's own): a value past
-#: one is a typo, or asks for what the arm, its sensor or a person near it cannot give.
+#: checked on what a person wrote (:func:`check_upper_bounds`; the lower bounds are each
+#: class's own): a value past one is a typo, or asks for what the arm, its sensor or a
+#: person near it cannot give.
 _SENSOR_N = "N: the wrist sensor's range per axis"
 UPPER_BOUNDS: dict[str, tuple[float, str]] = {
     "gate.min_pull_n": (50.0, _SENSOR_N),
-    "gate.dwell_s": (1.0, "s"),
+    "gate.dwell_s": (10.0, "s"),
     "gate.min_lift_n": (50.0, _SENSOR_N),
     "gate.max_push_n": (50.0, _SENSOR_N),
     "gate.onset_lift_cap_n": (50.0, _SENSOR_N),
-    "gate.onset_window_s": (2.0, "s"),
+    "gate.onset_window_s": (10.0, "s"),
     "gate.fast_lift_n": (50.0, _SENSOR_N),
     "gate.fast_rise_n": (50.0, _SENSOR_N),
-    "gate.fast_window_s": (1.0, "s"),
+    "gate.fast_window_s": (10.0, "s"),
     "gate.sensor_step_k": (100.0, "x the step's RMS"),
     "gate.sensor_step_min_n": (50.0, _SENSOR_N),
-    "gestures.grace_s": (5.0, "s"),
+    "gestures.grace_s": (10.0, "s"),
     "timeouts.acquire_s": (600.0, "s: the longest episode"),
     "timeouts.present_s": (600.0, "s: the longest episode"),
     "timeouts.release_s": (60.0, "s"),
@@ -315,7 +316,11 @@ UPPER_BOUNDS: dict[str, tuple[float, str]] = {
 HAND_CONTACT_LIMIT_N = 140.0
 
 
-def _check_upper_bounds(config: ControllerConfig) -> None:
+def check_upper_bounds(config: ControllerConfig) -> None:
+    """Raise ParameterError (the dotted field) for a number past its physical upper bound
+    (:data:`UPPER_BOUNDS`; the force limit at most :data:`HAND_CONTACT_LIMIT_N` and what the
+    sensor can read). For configuration a person wrote (the loader calls it); code may build
+    configurations beyond them (the tuner's reference gate never opens: an unreachable pull)."""
     for dotted, (most, unit) in UPPER_BOUNDS.items():
         section, name = dotted.split(".")
         value = getattr(getattr(config, section), name)
@@ -365,4 +370,3 @@ class ControllerConfig:
             raise ParameterError(
                 "bump.force_n", self.bump.force_n, "must be below safety.force_limit_n"
             )
-        _check_upper_bounds(self)

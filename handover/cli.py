@@ -74,7 +74,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write(f"handover {args.command}: error: {exc}\n")
         return 2
     except Interrupted as exc:
-        sys.stderr.write(f"handover {args.command}: interrupted: {exc.message}\n")
+        sys.stderr.write(f"handover {args.command}: {exc.message}\n")
         return exc.exit_code
     except KeyboardInterrupt:
         sys.stderr.write(f"handover {args.command}: interrupted\n")

@@ -46,6 +46,9 @@ class FieldError(ValueError):
         self.reason = reason
         super().__init__(f"{field}: {reason}")
 
+    def __reduce__(self) -> tuple[type, tuple[object, ...]]:  # pickles across processes
+        return type(self), (self.field, self.value, self.reason)
+
 
 #: The largest configuration or scenario file read [bytes] (the shipped ones are a few KB).
 MAX_FILE_B = 1_000_000

@@ -29,13 +29,14 @@ from typing import Any, Protocol, TextIO
 import numpy as np
 import pinocchio as pin
 
-from behaviors.config import ControllerConfig
+from behaviors.config import ControllerConfig, check_upper_bounds
 from behaviors.controller import HandoverController
 from handover.clock import LoopClock, SimClock
 from handover.config import SIM_CONFIGS, load_dataclass
 from handover.drive import CycleObserver, World, drive
 from handover.episode_files import finish_outputs, make_out_dir, open_recorder
 from handover.episode_tracker import EpisodeTracker
+from handover.errors import ConfigError
 from handover.loop import Compensator, HandoverLoop, rotation_from_rpy
 from handover.progress import Progress
 from handover.signals import deferred, raise_if_interrupted, stop_reason
@@ -44,6 +45,7 @@ from handover.world.scenario import Scenario, away_from_robot
 from handover.world.sim_params import load_sim_params
 from handover.world.sim_world import FaultSchedule, SimWorld, episode_rngs, payload_truth
 from perception.detector import GestureDetector
+from perception.errors import ParameterError
 from robot.backend import Backend
 from robot.ik import solve_ik
 from robot.model import ROBOTIQ_2F85, InertialParams, UR5eModel
@@ -87,8 +89,15 @@ class FaultInjector(Protocol):
 
 
 def load_controller_config(path: Path | None) -> ControllerConfig:
-    """The controller configuration from ``path`` or the shipped ``controller.toml``."""
-    return load_dataclass(ControllerConfig, path or SIM_CONFIGS / "controller.toml")
+    """The controller configuration from ``path`` or the shipped ``controller.toml``, its
+    numbers within their physical bounds (``behaviors.config.check_upper_bounds``)."""
+    source = path or SIM_CONFIGS / "controller.toml"
+    config = load_dataclass(ControllerConfig, source)
+    try:
+        check_upper_bounds(config)
+    except ParameterError as exc:
+        raise ConfigError(str(source), exc.field, f"{exc.reason} (got {exc.value!r})") from None
+    return config
 
 
 def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> dict[str, Any]:
@@ -177,7 +186,7 @@ def interrupted_line(summary: dict[str, Any], out_dir: Path | None) -> str:
         else "no files written"
     )
     state = summary.get("final_state") or "not started"
-    return f"{summary.get('interrupted_by')} {when}: the arm stopped (chart {state}); {where}"
+    return f"stopped by {summary.get('interrupted_by')} {when}: chart {state}; {where}"
 
 
 def episode_metadata(scenario: Scenario, config: ControllerConfig) -> dict[str, Any]:

@@ -31,6 +31,9 @@ class ConfigError(UserError, ValueError):
         where = f"{path}: " if path else ""
         super().__init__(f"{where}{field}: {reason}")
 
+    def __reduce__(self) -> tuple[type, tuple[object, ...]]:  # pickles across processes
+        return type(self), (self.path, self.field, self.reason)
+
 
 class RecorderClosedError(HandoverError):
     """An episode recorder was written to after it was closed."""

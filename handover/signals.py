@@ -40,7 +40,7 @@ class Interrupted(BaseException):  # noqa: N818 - the name says what happened, l
         self.signum = int(signum)
         self.name = signal.Signals(signum).name
         self.exit_code = 128 + self.signum
-        self.message = message or f"interrupted by {self.name}"
+        self.message = message or f"stopped by {self.name}"
         super().__init__(self.message)
 
 

@@ -34,6 +34,9 @@ class RecordingError(PerceptionUserError, ValueError):
             where += f", column {column!r}"
         super().__init__(f"{where}: {reason}")
 
+    def __reduce__(self) -> tuple[type, tuple[object, ...]]:  # pickles across processes
+        return type(self), (self.path, self.reason, self.line, self.column)
+
 
 class ModelFileError(PerceptionUserError):
     """A model file is missing, truncated, corrupt or of another format version."""
@@ -47,3 +50,6 @@ class ParameterError(PerceptionUserError, ValueError):
         self.value = value
         self.reason = reason
         super().__init__(f"{field} = {value!r}: {reason}")
+
+    def __reduce__(self) -> tuple[type, tuple[object, ...]]:  # pickles across processes
+        return type(self), (self.field, self.value, self.reason)

@@ -12,8 +12,13 @@ uncompensated sensor-frame reading; preferred) or ``actual_TCP_force_0..5`` (com
 the controller and in the BASE frame). ``Recording.source`` and ``Recording.frame`` say which
 was used.
 
-Errors in a file raise :class:`perception.errors.RecordingError` naming the file, the line and
-the column.
+Every number is checked before anything uses it: finite, forces within
+:data:`MAX_FORCE_N` and torques within :data:`MAX_TORQUE_NM` (far past any wrist sensor's
+range), time stamps within :data:`MAX_TIME_S`, increasing, at a rate between
+:data:`MIN_RATE_HZ` and :data:`MAX_RATE_HZ`, with no gap over :data:`MAX_GAP_S` and a span of
+at most :data:`MAX_SPAN_S` (so resampling never makes more than a few times the file's
+samples). Errors in a file raise :class:`perception.errors.RecordingError` naming the file,
+the line and the column.
 """
 
 from __future__ import annotations
@@ -38,6 +43,16 @@ RTDE_RAW = tuple(f"ft_raw_wrench_{i}" for i in range(6))
 RTDE_TCP = tuple(f"actual_TCP_force_{i}" for i in range(6))
 #: Relative tolerance on the sample step within which time stamps count as uniform at 500 Hz.
 UNIFORM_TOLERANCE = 0.01
+#: The physical bounds of a recording's numbers: force [N] and torque [Nm] per axis (200
+#: times the UR5e sensor's range), a time stamp [s] (an epoch time in seconds fits), the
+#: median sample rate [Hz], the largest gap between samples [s] and the whole span [s].
+MAX_FORCE_N = 10_000.0
+MAX_TORQUE_NM = 2_000.0
+MAX_TIME_S = 1e10
+MIN_RATE_HZ = 50.0
+MAX_RATE_HZ = 20_000.0
+MAX_GAP_S = 0.1
+MAX_SPAN_S = 4 * 3600.0
 
 __all__ = [
     "read_csv",
@@ -57,7 +72,10 @@ def _rows(path: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
     except OSError as exc:
         raise RecordingError(str(path), f"cannot read: {exc.strerror or exc}") from exc
     except UnicodeDecodeError as exc:
-        raise RecordingError(str(path), "not a text file") from exc
+        raise RecordingError(str(path), f"not a UTF-8 text file (byte offset {exc.start})") from exc
+    if "\x00" in text:
+        line = text[: text.index("\x00")].count("\n") + 1
+        raise RecordingError(str(path), "not a text file (a NUL byte)", line)
     lines = text.splitlines()
     first = next((i for i, line in enumerate(lines) if line.strip()), None)
     if first is None:
@@ -67,7 +85,10 @@ def _rows(path: Path) -> tuple[list[str], list[tuple[int, list[str]]]]:
     if delimiter is None:
         split = [line.split() for line in lines]
     else:
-        split = list(csv.reader(lines, delimiter=delimiter))
+        try:
+            split = list(csv.reader(lines, delimiter=delimiter))
+        except csv.Error as exc:
+            raise RecordingError(str(path), f"not a CSV file ({exc})") from None
     header = [c.strip() for c in split[first]]
     rows = [
         (i + 1, cells)
@@ -105,6 +126,37 @@ def _numbers(
     return out
 
 
+def _bound(name: str) -> tuple[float, str]:
+    """The largest magnitude a column's value may have, and its unit."""
+    key = name.strip().lower()
+    if key in TIME_ALIASES:
+        return MAX_TIME_S, "s"
+    if key in TORQUE_COLUMNS or key in {c.lower() for c in (*RTDE_RAW[3:], *RTDE_TCP[3:])}:
+        return MAX_TORQUE_NM, "Nm"
+    return MAX_FORCE_N, "N"
+
+
+def _check_bounds(
+    path: Path,
+    header: list[str],
+    rows: list[tuple[int, list[str]]],
+    cols: Sequence[int],
+    values: np.ndarray,
+) -> None:
+    """Refuse a value past its column's physical bound (:func:`_bound`), naming its line."""
+    for c, col in enumerate(cols):
+        most, unit = _bound(header[col])
+        bad = np.flatnonzero(np.abs(values[:, c]) > most)
+        if bad.size:
+            r = int(bad[0])
+            raise RecordingError(
+                str(path),
+                f"{float(values[r, c])!r} {unit} is past the physical bound of {most:g} {unit}",
+                rows[r][0],
+                header[col],
+            )
+
+
 def _labels(
     path: Path, header: list[str], rows: list[tuple[int, list[str]]], col: int
 ) -> np.ndarray:
@@ -129,10 +181,33 @@ def _labels(
 def _check_time(path: Path, t: np.ndarray, rows: list[tuple[int, list[str]]], name: str) -> None:
     if t.size < 2:
         raise RecordingError(str(path), "need at least two samples")
-    bad = np.flatnonzero(np.diff(t) <= 0.0)
+    step = np.diff(t)
+    bad = np.flatnonzero(step <= 0.0)
     if bad.size:
         line = rows[int(bad[0]) + 1][0]
         raise RecordingError(str(path), "time does not increase", line, name)
+    rate_hz = 1.0 / float(np.median(step))
+    if not MIN_RATE_HZ <= rate_hz <= MAX_RATE_HZ:
+        raise RecordingError(
+            str(path),
+            f"sampled at {rate_hz:.4g} Hz (median step), expected {MIN_RATE_HZ:g}-"
+            f"{MAX_RATE_HZ:g} Hz",
+            column=name,
+        )
+    gap = int(np.argmax(step))
+    if step[gap] > MAX_GAP_S:
+        raise RecordingError(
+            str(path),
+            f"time jumps by {step[gap]:.6g} s (from {float(t[gap])!r} to {float(t[gap + 1])!r}); "
+            f"a gap of at "
+            f"most {MAX_GAP_S:g} s is resampled",
+            rows[gap + 1][0],
+            name,
+        )
+    if t[-1] - t[0] > MAX_SPAN_S:
+        raise RecordingError(
+            str(path), f"spans {t[-1] - t[0]:.6g} s, at most {MAX_SPAN_S:g} s", column=name
+        )
 
 
 def resample(
@@ -172,6 +247,7 @@ def read_csv(path: str | Path, subject_id: int = -1) -> Recording:
         raise RecordingError(str(p), "no data rows", 2)
     cols = force_cols + [c for c in torque_cols if c is not None]
     values = _numbers(p, header, rows, cols)
+    _check_bounds(p, header, rows, cols, values)
     wrench = np.zeros((len(rows), 6))
     wrench[:, : values.shape[1]] = values
     return _recording(p, header, rows, t_col, wrench, subject_id, "csv", "sensor")
@@ -189,6 +265,7 @@ def _recording(
 ) -> Recording:
     """The checked time column, the optional labels, resampled to 500 Hz, as a Recording."""
     t_s = _numbers(p, header, rows, [t_col])[:, 0]
+    _check_bounds(p, header, rows, [t_col], t_s[:, None])
     _check_time(p, t_s, rows, header[t_col])
     label_col = _column(header, ("label",))
     labels = (
@@ -241,8 +318,29 @@ def read_rtde_log(path: str | Path, subject_id: int = -1) -> Recording:
         raise RecordingError(str(p), "no ft_raw_wrench_0..5 or actual_TCP_force_0..5", 1, missing)
     if not rows:
         raise RecordingError(str(p), "no data rows", 2)
-    wrench = _numbers(p, header, rows, [c for c in cols if c is not None])
+    wrench_cols = [c for c in cols if c is not None]
+    wrench = _numbers(p, header, rows, wrench_cols)
+    _check_bounds(p, header, rows, wrench_cols, wrench)
     return _recording(p, header, rows, t_col, wrench, subject_id, source, frame)
+
+
+def _check_values(p: Path, rec: Recording) -> None:
+    """A recording read from MCAP: finite numbers within the physical bounds, a bounded span."""
+    for name, values, most, unit in (
+        ("t_s", rec.t_s[:, None], MAX_TIME_S, "s"),
+        ("force", rec.wrench_sensor[:, :3], MAX_FORCE_N, "N"),
+        ("torque", rec.wrench_sensor[:, 3:], MAX_TORQUE_NM, "Nm"),
+    ):
+        bad = np.flatnonzero(~(np.abs(values) <= most).all(axis=1))  # NaN fails too
+        if bad.size:
+            i = int(bad[0])
+            raise RecordingError(
+                str(p),
+                f"sample {i} (t = {rec.t_s[i]!r} s): {name} {values[i].tolist()} is not finite "
+                f"or past the physical bound of {most:g} {unit}",
+            )
+    if rec.duration_s > MAX_SPAN_S:
+        raise RecordingError(str(p), f"spans {rec.duration_s:.6g} s, at most {MAX_SPAN_S:g} s")
 
 
 def is_rtde_header(header: Sequence[str]) -> bool:
@@ -256,6 +354,7 @@ def read_recording(path: str | Path, subject_id: int = -1) -> Recording:
     p = Path(path)
     if p.suffix.lower() == ".mcap":
         rec = read_mcap(p)
+        _check_values(p, rec)
         if subject_id >= 0:
             from dataclasses import replace
 

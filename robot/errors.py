@@ -29,6 +29,9 @@ class ParameterError(RobotUserError, ValueError):
         self.reason = reason
         super().__init__(f"{field} = {value!r}: {reason}")
 
+    def __reduce__(self) -> tuple[type, tuple[object, ...]]:  # pickles across processes
+        return type(self), (self.field, self.value, self.reason)
+
 
 class UnreachableError(RobotUserError):
     """Inverse kinematics found no configuration within the joint limits."""

@@ -11,11 +11,12 @@ magnitude there. ``--out FILE`` writes the result as TOML for a robot's set-up.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
 from typing import Any
+
+from handover.commands.checks import json_text, out_file, seed
 
 NAME = "calibrate"
 HELP = "identify the wrist sensor bias and the payload (gripper + object) in simulation"
@@ -42,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--poses", type=int, default=8, metavar="N", help="number of rest poses, >= 4 (default 8)"
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed")
+    parser.add_argument("--seed", type=seed, default=0, metavar="S", help="random seed")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument(
         "--out", type=Path, default=None, metavar="FILE", help="write the result as TOML"
@@ -60,8 +61,7 @@ def _check_args(args: argparse.Namespace) -> None:
             f"--poses {args.poses}: expected 4..{MAX_POSES} poses "
             "(identification needs at least 4 orientations)"
         )
-    if args.out is not None and not args.out.parent.is_dir():
-        raise UserError(f"--out {args.out}: no such directory {args.out.parent}")
+    out_file(args.out)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -148,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
         _write_toml(args.out, result)
         sys.stderr.write(f"calibrate: wrote {args.out}\n")
     if args.json:
-        sys.stdout.write(json.dumps(result) + "\n")
+        sys.stdout.write(json_text(result))
     else:
         c = result["com_m"]
         sys.stdout.write(

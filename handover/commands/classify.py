@@ -1,7 +1,8 @@
 """``handover classify``: run the streaming gesture detector over a recorded file.
 
-Reads a recording (CSV ``t,fx,fy,fz[,tx,ty,tz][,label]`` in the sensor frame; an RTDE log or
-MCAP recording works too), feeds it sample by sample to
+Reads a recording (CSV ``t,fx,fy,fz[,tx,ty,tz][,label]`` in the sensor frame; an RTDE log, an
+MCAP recording, or the ``episode.mcap`` of ``handover demo``, whose compensated contact wrench
+``/wrench/contact`` it reads from the controller's start), feeds it sample by sample to
 :class:`perception.detector.GestureDetector` with the shipped model (or ``--model PATH``), and
 prints the onset/offset events. ``--json`` prints one object::
 
@@ -16,9 +17,10 @@ with one window per hop (the classifier's label and probabilities for the window
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
+
+from handover.commands.checks import in_file, json_text
 
 NAME = "classify"
 HELP = "run the gesture detector over a recording and print its onset/offset events"
@@ -26,7 +28,12 @@ HELP = "run the gesture detector over a recording and print its onset/offset eve
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--input", type=Path, required=True, metavar="FILE", help="recording (CSV, RTDE log, MCAP)"
+        "--input",
+        type=Path,
+        required=True,
+        metavar="FILE",
+        help="recording (CSV, RTDE log, MCAP recording, or a demo's episode.mcap: its contact "
+        "wrench)",
     )
     parser.add_argument(
         "--model", type=Path, metavar="PATH", help="model file (default: the shipped model)"
@@ -40,6 +47,8 @@ def run(args: argparse.Namespace) -> int:
     from perception.io import read_recording
     from perception.models.detector_model import DetectorModel, load_default_detector_model
 
+    in_file(args.input, "--input")
+    in_file(args.model, "--model")
     model = load_default_detector_model() if args.model is None else DetectorModel.load(args.model)
     recording = read_recording(args.input)
     if recording.frame != "sensor":
@@ -73,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
                 }
             )
     if args.json:
-        sys.stdout.write(json.dumps({"windows": windows, "events": events}) + "\n")
+        sys.stdout.write(json_text({"windows": windows, "events": events}))
         return 0
     print(
         f"{args.input}: {recording.duration_s:.2f} s, {len(windows)} windows, {len(events)} events"

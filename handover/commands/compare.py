@@ -12,11 +12,12 @@ Progress goes to stderr; ``--json`` prints exactly one JSON object on stdout.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 from typing import Any
+
+from handover.commands.checks import json_text, out_folder, seed
 
 NAME = "compare"
 HELP = "train and test the paper's 11 gesture models (feature sets x classifiers) on one dataset"
@@ -42,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default runs/...)")
-    parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, metavar="S", help="random seed (default 0)")
     parser.add_argument(
         "--subjects",
         type=int,
@@ -204,6 +205,7 @@ def write_figures(result: dict[str, Any], out: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    out_folder(args.out)  # before minutes of training, not after
     import torch
 
     from perception.compare import ComparisonBudget, compare_models
@@ -226,7 +228,7 @@ def run(args: argparse.Namespace) -> int:
     result["budget"] = "quick" if args.quick else "full"
     out = _out_dir(args)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "comparison.json").write_text(json.dumps(result, indent=2) + "\n")
+    (out / "comparison.json").write_text(json_text(result, indent=2))
     (out / "comparison.md").write_text("# Gesture model comparison\n\n" + render(result, True))
     write_figures(result, out)
     save_model(
@@ -242,7 +244,7 @@ def run(args: argparse.Namespace) -> int:
     )
     say(f"wrote {out}/comparison.md, comparison.json, confusion.png, accuracy.png, cnn.pt")
     if args.json:
-        sys.stdout.write(json.dumps(result) + "\n")
+        sys.stdout.write(json_text(result))
     else:
         sys.stdout.write(render(result, False))
     return 0

@@ -12,11 +12,12 @@ or summarises that.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
 from typing import Any
+
+from handover.commands.checks import json_text, out_file, out_folder, seed
 
 NAME = "dataset"
 HELP = "generate a synthetic touch-gesture dataset (labelled CSV/MCAP + manifest) or plot one"
@@ -32,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--minutes", type=float, default=1.0, metavar="M", help="minutes per person (default 1)"
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, metavar="S", help="random seed (default 0)")
     parser.add_argument("--out", type=Path, metavar="DIR", help="folder to write the dataset to")
     parser.add_argument(
         "--format", choices=("csv", "mcap"), default="csv", help="recording files (default csv)"
@@ -55,8 +56,8 @@ def _check_args(args: argparse.Namespace) -> None:
         raise UserError(f"--subjects {args.subjects}: expected 1..{MAX_SUBJECTS}")
     if not (math.isfinite(args.minutes) and 0.1 <= args.minutes <= MAX_MINUTES):
         raise UserError(f"--minutes {args.minutes}: expected 0.1..{MAX_MINUTES:g} per person")
-    if args.out is not None and args.out.exists() and not args.out.is_dir():
-        raise UserError(f"--out {args.out}: exists and is not a folder")
+    out_folder(args.out)
+    out_file(args.plot, "--plot")
 
 
 def manifest_split_sizes(n_subjects: int) -> tuple[int, int]:
@@ -154,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
         plot_windows(all_windows, args.plot, args.seed)
         summary["plot"] = str(args.plot)
     if args.json:
-        print(json.dumps(summary))
+        sys.stdout.write(json_text(summary))
     else:
         where = f"wrote {summary['out']}" if "out" in summary else f"read {summary['data']}"
         per = ", ".join(f"{k} {v}" for k, v in summary["windows_per_label"].items())

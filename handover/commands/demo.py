@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
+
+from handover.commands.checks import json_text, seed
 
 NAME = "demo"
 HELP = "run a simulated handover episode (default: the cooperative scenario)"
@@ -18,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME|FILE",
         help="a shipped scenario name (sim_configs/scenarios/NAME.toml) or a scenario file",
     )
-    parser.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    parser.add_argument("--seed", type=seed, default=None, help="override the scenario's seed")
     parser.add_argument(
         "--config",
         type=Path,
@@ -54,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from handover.commands.checks import out_folder
     from handover.episode import EpisodeOptions, run_episode
     from handover.errors import UserError
     from handover.world.scenario import load_scenario, with_seed
@@ -67,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     if args.robot_ip or args.ur_config:
         raise UserError("--robot-ip and --ur-config are only used with --backend ur")
     scenario = with_seed(load_scenario(args.scenario), args.seed)
+    out_folder(args.out)  # before the episode: nothing runs that cannot write its log
     options = EpisodeOptions(
         config_path=args.config,
         out_dir=args.out,
@@ -75,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     )
     summary = run_episode(scenario, options)
     if args.json:
-        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+        sys.stdout.write(json_text(summary, indent=2))
     else:
         verdict = "PASS" if summary["passed"] else "FAIL"
         latency = summary.get("release_latency_s")

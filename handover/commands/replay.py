@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
+
+from handover.commands.checks import json_text
 
 NAME = "replay"
 HELP = "re-run the detector, state chart and release gate on a recorded episode.mcap"
@@ -36,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     if summary["log_end"] is not None:
         sys.stderr.write(f"handover replay: note: {args.log}: {summary['log_end']}\n")
     if args.json:
-        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+        sys.stdout.write(json_text(summary, indent=2))
         return 0
     rec = summary["recorded"]
     for s in summary["states"]:

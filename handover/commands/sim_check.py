@@ -14,12 +14,13 @@ another ``--seconds`` at rest); ``rtf_cpu`` the same per second of this process'
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from handover.commands.checks import json_text, seed
 
 if TYPE_CHECKING:
     import numpy as np
@@ -57,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seconds", type=_seconds, default=2.0, metavar="S", help="time at rest [s] (default 2)"
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed")
+    parser.add_argument("--seed", type=seed, default=0, metavar="S", help="random seed")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument(
         "--robot-config", type=Path, default=None, metavar="FILE", help="robot.toml to use"
@@ -207,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
         "motion": motion,
     }
     if args.json:
-        sys.stdout.write(json.dumps(result) + "\n")
+        sys.stdout.write(json_text(result))
     else:
         sys.stdout.write(_report(result, mean, len(readings)))
     return 0

@@ -16,6 +16,8 @@ import json
 import sys
 from pathlib import Path
 
+from handover.commands.checks import json_text, out_file, seed
+
 NAME = "train"
 HELP = "train the gesture detector's model (generated data, or --data DIR of labelled CSVs)"
 
@@ -25,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out", type=Path, default=Path("detector.pt"), metavar="PATH", help="model file to write"
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, metavar="S", help="random seed (default 0)")
     parser.add_argument(
         "--epochs", type=int, metavar="N", help="training epochs (default: the shipped model's)"
     )
@@ -59,8 +61,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.out.suffix != ".pt":
         raise UserError(f"--out {args.out}: a model file ends in .pt")
-    if args.out.parent and not args.out.parent.is_dir():
-        raise UserError(f"--out {args.out}: folder {args.out.parent} does not exist")
+    out_file(args.out)
     if args.epochs is not None and not 1 <= args.epochs <= 1000:
         raise UserError(f"--epochs {args.epochs}: expected 1..1000")
     if args.windows is not None and not 10 <= args.windows <= 1_000_000:
@@ -90,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     args.out.with_suffix(".json").write_text(model.header.to_json() + "\n", encoding="utf-8")
     progress(f"wrote {args.out} and {args.out.with_suffix('.json')}")
     if args.json:
-        sys.stdout.write(json.dumps(json.loads(model.header.to_json())) + "\n")
+        sys.stdout.write(json_text(json.loads(model.header.to_json())))
     else:
         print(f"{args.out}: test accuracy {model.header.accuracy['test']:.3f}")
     return 0

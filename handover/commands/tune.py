@@ -15,10 +15,11 @@ This module parses and checks the arguments and prints the result; the run itsel
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+from handover.commands.checks import json_text, seed
 
 if TYPE_CHECKING:
     from handover.tune.run import TuningResult
@@ -46,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--workers", type=int, default=None, metavar="K", help="worker processes (all cores)"
     )
     parser.add_argument(
-        "--seed", type=int, default=0, metavar="S", help="sampling seed (default %(default)s)"
+        "--seed", type=seed, default=0, metavar="S", help="sampling seed (default %(default)s)"
     )
     parser.add_argument(
         "--config",
@@ -116,9 +117,11 @@ def run(args: argparse.Namespace) -> int:
             "would only repeat the sweep"
         )
 
+    from handover.commands.checks import out_folder
     from handover.tune.run import TuningRequest, run_tuning
 
     out_dir: Path = args.out or Path("runs") / f"tune-{args.seed}"
+    out_folder(out_dir)
     request = TuningRequest(
         out_dir=out_dir,
         episodes=args.episodes,
@@ -133,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     )
     result = run_tuning(request)
     if args.json:
-        sys.stdout.write(json.dumps(result.as_json()) + "\n")
+        sys.stdout.write(json_text(result.as_json()))
     else:
         _print_summary(result)
     return 0

@@ -22,6 +22,7 @@ from __future__ import annotations
 import itertools
 import multiprocessing
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -239,6 +240,9 @@ _JOB: SweepJob | None = None
 def _init_worker(job: SweepJob) -> None:
     global _JOB
     _JOB = job  # threads: each episode's build_loop holds numpy's BLAS (and torch) to one
+    # A Ctrl-C reaches the whole process group: the parent alone stops the sweep (it ends
+    # the pool, and no report is written), without a traceback from every worker.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _worker_unit(unit: tuple[int | None, int]) -> list[EpisodeResult]:

@@ -196,7 +196,7 @@ class TakerAction:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.at_s) and 0.0 <= self.at_s <= MAX_TIME_S):
-            raise FieldError("at_s", self.at_s, f"expected a time of 0-{MAX_TIME_S:g} s")
+            raise FieldError("at_s", self.at_s, f"expected a time >= 0 s, at most {MAX_TIME_S:g} s")
         if self.point_m is not None and not all(
             abs(c) <= MAX_OBJECT_EXTENT_M for c in self.point_m
         ):
@@ -241,7 +241,7 @@ class FaultSpec:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.at_s) and 0.0 <= self.at_s <= MAX_TIME_S):
-            raise FieldError("at_s", self.at_s, f"expected a time of 0-{MAX_TIME_S:g} s")
+            raise FieldError("at_s", self.at_s, f"expected a time >= 0 s, at most {MAX_TIME_S:g} s")
         if not 0.0 < self.duration_s <= 60.0:
             raise FieldError("duration_s", self.duration_s, "expected 0 < duration_s <= 60 s")
         if not abs(self.magnitude) <= MAX_FAULT_MAGNITUDE_N:  # NaN fails too

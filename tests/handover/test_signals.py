@@ -105,8 +105,8 @@ def test_a_stop_signal_stops_safely_and_completes_log_and_summary(
     assert proc.wait(timeout=120) == code
     assert _group_gone(proc.pid), "a process of the demo (the log writer?) was left running"
     last = rest.strip().splitlines()[-1]
-    assert last.startswith("handover demo: interrupted: ")
-    assert signum.name in last and str(out / "episode.mcap") in last
+    assert last.startswith(f"handover demo: stopped by {signum.name} at t = ")
+    assert str(out / "episode.mcap") in last and str(out / "summary.json") in last
 
     summary = json.loads((out / "summary.json").read_text())
     assert summary["outcome"] == "interrupted"
@@ -165,3 +165,29 @@ def test_a_sigkilled_episode_log_is_read_by_replay(tmp_path: Path) -> None:
     assert replay.returncode == 0, replay.stderr
     assert "ends at byte" in replay.stderr
     assert json.loads(replay.stdout)["log_end"] == log.end
+
+
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_tune_stops_its_workers_and_writes_no_report_on_a_signal(
+    tmp_path: Path, signum: signal.Signals, code: int
+) -> None:
+    out = tmp_path / "tune"
+    proc = subprocess.Popen(
+        _handover("tune", "--episodes", "40", "--workers", "2", "--out", str(out)),
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=_env(),
+        start_new_session=True,
+    )
+    assert proc.stderr is not None
+    first = proc.stderr.readline()
+    assert first.startswith("tune: "), first  # the sweep has started its workers
+    time.sleep(3.0)
+    os.killpg(proc.pid, signum)
+    stdout, rest = proc.communicate(timeout=120)
+    assert proc.returncode == code
+    assert _group_gone(proc.pid), "a worker of the sweep was left running"
+    assert rest.strip().splitlines() == [f"handover tune: stopped by {signum.name}"]
+    assert stdout == ""
+    assert not (out / "report.md").exists() and not (out / "controller.toml").exists()

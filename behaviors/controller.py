@@ -436,7 +436,9 @@ class HandoverController:
         direction = away_direction_xy(inp.flange_position_base_m, self.config.person_direction_xy)
         pull = pull_force_n(steps.pull_force(force) if steps.steps else force, direction)
         verdict = gate_step(self._dwell, t, grab_held, share, lift, pull, rise, thresholds)
-        if verdict.release:
+        # Never on a reading that repeats the last bit for bit (a stale sensor, before the
+        # frozen rule fires): the next fresh reading may release.
+        if verdict.release and not self._safety.repeating:
             self._send("release", t, verdict=verdict)
         return verdict, False
 

@@ -4,6 +4,9 @@ A fault ends the episode in the chart's fault state: the arm stops and holds the
 gripper is never opened. The checks, in the order they are reported:
 
 - ``non_finite``: a NaN or inf in the raw wrench, the compensated force or the mass estimate;
+- ``dropout``: every raw axis exactly 0.0, a lost packet filled with zeros (a live sensor's
+  bias and noise never give six exact zeros); compensated, the zeros read as the held load
+  lifted away, which is what the release gate waits for;
 - ``saturated``: a raw force axis at ``saturation_margin`` of the sensor's +-50 N range, or a
   torque axis at that share of +-10 Nm (the reading no longer measures the contact);
 - ``frozen``: the raw reading identical, bit for bit, for more than ``frozen_cycles_max``
@@ -23,7 +26,7 @@ import numpy as np
 
 from behaviors.config import SafetyLimits
 
-FaultKind = Literal["non_finite", "saturated", "frozen", "force_limit", "overrun"]
+FaultKind = Literal["non_finite", "dropout", "saturated", "frozen", "force_limit", "overrun"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,6 +63,13 @@ def check_finite(
     if not math.isfinite(held_mass_kg):
         return Fault("non_finite", f"held mass {held_mass_kg}")
     return None
+
+
+def check_dropout(wrench_raw_sensor: np.ndarray | Sequence[float]) -> Fault | None:
+    """Return a ``dropout`` fault when every raw axis reads exactly 0.0, else None."""
+    if any(_values(wrench_raw_sensor, 6)):
+        return None
+    return Fault("dropout", "raw wrench all exact zeros (a lost packet)")
 
 
 def check_saturation(
@@ -121,6 +131,12 @@ class SafetyMonitor:
         self._repeats = 0
         self._overruns = 0
 
+    @property
+    def repeating(self) -> bool:
+        """The last raw reading repeated the one before bit for bit: it may be stale (the
+        frozen rule fires only after ``frozen_cycles_max``), so no decision may rest on it."""
+        return self._repeats > 0
+
     def update(
         self,
         wrench_raw_sensor: np.ndarray | Sequence[float],
@@ -141,7 +157,8 @@ class SafetyMonitor:
             t_max = max(abs(raw[3]), abs(raw[4]), abs(raw[5]))
             force_norm = math.hypot(force[0], force[1], force[2])
             if (
-                f_max < limits.saturation_margin * limits.sensor_force_range_n
+                any(raw)  # not a dropout (six exact zeros)
+                and f_max < limits.saturation_margin * limits.sensor_force_range_n
                 and t_max < limits.saturation_margin * limits.sensor_torque_range_nm
                 and self._repeats <= limits.frozen_cycles_max
                 and force_norm <= limits.force_limit_n
@@ -150,6 +167,7 @@ class SafetyMonitor:
                 return None
         return (
             check_finite(raw, force, held_mass_kg)
+            or check_dropout(raw)
             or check_saturation(raw, limits)
             or check_frozen(self._repeats, limits)
             or check_force_limit(math.hypot(*force), limits)

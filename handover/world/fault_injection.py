@@ -211,15 +211,15 @@ FORCE_LIMIT_N = 40.0
 
 
 def should_detect(fault: InjectedFault, period_s: float = 0.002) -> bool | None:
-    """True: the safety rules must catch ``fault`` (a NaN, a saturated reading, a reading
-    frozen past the frozen rule, a force step past the force limit, an overrun, an
+    """True: the safety rules must catch ``fault`` (a NaN, a saturated reading, a dropout's
+    zeros, a reading frozen past the frozen rule, a force step past the force limit, an overrun, an
     exception). False: a tolerated disturbance (a short spike or freeze, a small bias step),
     which must never drop the object. None: between the two, counted apart."""
     kind = fault.kind
-    if kind in ("nan", "saturate", "overrun", "exception"):
+    if kind in ("nan", "saturate", "dropout", "overrun", "exception"):
         return True
     frozen_s = (FROZEN_CYCLES_MAX + 2) * period_s
-    if kind in ("stale", "dropout"):
+    if kind == "stale":
         if fault.duration_s >= frozen_s + period_s:
             return True
         return False if fault.duration_s <= frozen_s - 3 * period_s else None

@@ -25,6 +25,7 @@ def _assert_faulted(out, kind: str) -> None:
         ({"wrench_raw_sensor": np.array([0, 0, NAN, 0, 0, 0])}, "non_finite"),
         ({"force_contact_base_n": np.array([np.inf, 0, 0])}, "non_finite"),
         ({"held_mass_kg": NAN}, "non_finite"),
+        ({"wrench_raw_sensor": np.zeros(6)}, "dropout"),  # a lost packet, zero-filled
         ({"wrench_raw_sensor": np.array([0, 0, -48.0, 0, 0, 0])}, "saturated"),
         ({"wrench_raw_sensor": np.array([0, 0, -10, 0, 9.6, 0])}, "saturated"),
         ({"force_contact_base_n": np.array([30.0, 30.0, 0])}, "force_limit"),

@@ -120,7 +120,7 @@ def test_a_hand_that_never_lets_go_of_the_moving_arm_ends_in_a_safe_hold(tmp_pat
         ("bias_jump", -5.0, 10.0, 1.5),  # the sensor's bias moves for good
         ("bias_jump", 2.0, 0.1, 0.3),
         ("spike", 5.0, 0.05, 0.3),
-        ("dropout", 0.0, 0.015, 0.3),  # zeros for 7 cycles: the frozen rule needs 11
+        ("dropout", 0.0, 0.015, 0.3),  # zeros for 7 cycles: the dropout rule faults at once
     ],
 )
 def test_a_sensor_step_while_the_person_only_grabs_never_opens_the_gripper(
@@ -128,14 +128,14 @@ def test_a_sensor_step_while_the_person_only_grabs_never_opens_the_gripper(
 ) -> None:
     """The person grabs and never takes the load; the sensor steps meanwhile. A bias jump or
     a spike would read as a lift or a pull, and open the gripper, if the release gate did not
-    discount sensor steps; the short dropout, too short for the frozen-reading rule, is such
-    a step too."""
+    discount sensor steps. A dropout's zeros would read as the whole load lifted away: the
+    safety rules fault on them at once, and the gripper stays closed."""
     fault = FaultSpec(at_s=1.6, kind=kind, duration_s=duration, magnitude=magnitude)
     scenario = grab_only_scenario(fault, mass, seed=5, time_limit_s=9.0)
     summary = run_episode(scenario, EpisodeOptions(write=False, progress=False))
     assert summary["faults_injected"], "the fault was never injected"
     assert "releasing" not in [s["state"] for s in summary["states"]]
-    assert summary["outcome"] == "kept"
+    assert summary["outcome"] == ("fault" if kind == "dropout" else "kept")
 
 
 def test_the_step_guard_copies_the_loops_held_mass_filter() -> None:

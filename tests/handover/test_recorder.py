@@ -53,7 +53,7 @@ def _episode(n: int = 300, seed: int = 3) -> list[CycleRecord]:
                 gripper_opening=opening,
                 gripper_cmd_closed=k < 250,
                 compute_us=float(k),
-                chart_state=STATES[k // 60] if k % 30 == 0 else None,  # repeats are not news
+                chart_state=STATES[(k // 60) % len(STATES)] if k % 30 == 0 else None,  # repeats
                 probabilities=dict(zip(LABELS, probs.tolist(), strict=True))
                 if k % 10 == 0
                 else None,
@@ -391,3 +391,39 @@ def test_the_writer_process_carries_every_field_of_a_cycle_record() -> None:
             np.testing.assert_array_equal(theirs, mine)
         else:
             assert theirs == mine, f.name
+
+
+def test_a_log_cut_short_reads_up_to_what_reached_the_disk(tmp_path: Path) -> None:
+    """What a SIGKILL or a power loss leaves: a prefix of the file, no summary, index or
+    footer. Every prefix after the first records reads, up to its last complete record, with
+    the per-cycle topics cut to the cycles all of them hold, and says where it ends."""
+    path = tmp_path / "full.mcap"
+    _write(path, _episode(n=3000), background=False)  # several 64 KiB chunks
+    data = path.read_bytes()
+    full = read_episode(path)
+    assert full.end is None
+    cut = tmp_path / "cut.mcap"
+    previous = -1
+    for fraction in (0.15, 0.4, 0.7, 0.95):
+        size = int(len(data) * fraction)
+        cut.write_bytes(data[:size])
+        log = read_episode(cut)
+        assert log.end is not None and f"of {size}" in log.end
+        assert log.metadata["scenario"] == {"name": "synthetic", "seed": 3}  # written first
+        n = len(log.t_s)
+        assert previous <= n < len(full.t_s)
+        assert np.array_equal(log.wrench_raw_sensor, full.wrench_raw_sensor[:n])
+        assert len(log.wrench_contact_sensor) == len(log.q_rad) == len(log.compute_us) == n
+        previous = n
+    assert previous > 0
+
+
+def test_a_damaged_chunk_names_its_byte_offset(tmp_path: Path) -> None:
+    path = tmp_path / "log.mcap"
+    _write(path, _episode(n=3000), background=False)
+    data = bytearray(path.read_bytes())
+    at = data.index(b"lz4", len(data) // 2)
+    data[at + 40 : at + 48] = bytes(8)  # inside the chunk's compressed records
+    path.write_bytes(bytes(data))
+    with pytest.raises(EpisodeFileError, match=r"the record at byte \d+ \(opcode 6\) is damaged"):
+        read_episode(path)

@@ -167,6 +167,20 @@ def test_a_sigkilled_episode_log_is_read_by_replay(tmp_path: Path) -> None:
     assert json.loads(replay.stdout)["log_end"] == log.end
 
 
+def test_the_log_writer_finishes_the_file_when_its_parent_is_killed(tmp_path: Path) -> None:
+    """SIGKILL of the episode's process alone: its log writer sees the pipe's end, finishes
+    the file (summary, index, footer) with what arrived, and exits."""
+    out = tmp_path / "run"
+    proc = _start_demo(tmp_path, out)
+    os.kill(proc.pid, signal.SIGKILL)
+    assert proc.wait(timeout=60) == -signal.SIGKILL
+    assert _group_gone(proc.pid, timeout_s=30.0), "the log writer outlived its parent"
+    with (out / "episode.mcap").open("rb") as stream:
+        assert make_reader(stream).get_summary() is not None
+    log = read_episode(out / "episode.mcap")
+    assert log.end is None and "setup" in log.metadata and not log.summary
+
+
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_tune_stops_its_workers_and_writes_no_report_on_a_signal(
     tmp_path: Path, signum: signal.Signals, code: int

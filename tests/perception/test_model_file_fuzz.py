@@ -134,6 +134,7 @@ def test_random_and_mutated_model_files_neither_crash_nor_allocate_much() -> Non
     figures = json.loads(done.stdout)
     assert figures["ok"] + figures["refused"] + figures["torch"] == 2000
     assert figures["ok"] > 0 and figures["refused"] > 1000  # the mutations reach the checks
-    assert figures["worst_allocation_per_file_byte"] <= 3.0
+    # The storages once, the tensors built (at most twice the file), the model's own copy.
+    assert figures["worst_allocation_per_file_byte"] <= 4.0
     assert figures["worst_allocation_small_file_b"] <= 256 * 1024
     assert figures["max_rss_mb"] < 300

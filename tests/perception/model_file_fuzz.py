@@ -130,6 +130,18 @@ def _case(rng: random.Random, shipped: tuple[bytes, bytes, dict[str, bytes], str
     return rng.randbytes(rng.randrange(1, 4096))
 
 
+def _peak_rss_kb() -> float:
+    """This process's peak resident memory [KiB]: Linux's VmHWM (getrusage's maxrss would
+    count the memory of the process it was forked from, before the exec)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1])
+    except OSError:
+        pass
+    return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+
+
 def main(cases: int, seed: int) -> dict[str, object]:
     rng = random.Random(seed)
     shipped = _shipped()
@@ -170,7 +182,7 @@ def main(cases: int, seed: int) -> dict[str, object]:
         **counts,
         "worst_allocation_per_file_byte": round(worst, 2),
         "worst_allocation_small_file_b": worst_small,
-        "max_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "max_rss_mb": round(_peak_rss_kb() / 1024, 1),
         "seconds": round(time.perf_counter() - start, 2),
     }
 

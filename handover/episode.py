@@ -37,16 +37,15 @@ from handover.drive import CycleObserver, World, drive
 from handover.episode_files import finish_outputs, make_out_dir, open_recorder
 from handover.episode_tracker import EpisodeTracker
 from handover.errors import ConfigError
-from handover.loop import Compensator, HandoverLoop, rotation_from_rpy
+from handover.loop import Compensator, CycleProbe, HandoverLoop, rotation_from_rpy
 from handover.progress import Progress
 from handover.signals import deferred, raise_if_interrupted, stop_reason
-from handover.world.person import SimulatedPerson
-from handover.world.scenario import Scenario, away_from_robot
-from handover.world.sim_params import load_sim_params
-from handover.world.sim_world import FaultSchedule, SimWorld, episode_rngs, payload_truth
+from handover.world.scenario import Scenario
+from handover.world.sim_world import build_sim_world
 from perception.detector import GestureDetector
 from perception.errors import ParameterError
 from robot.backend import Backend
+from robot.compensation import CompensationSettings
 from robot.ik import solve_ik
 from robot.model import ROBOTIQ_2F85, InertialParams, UR5eModel
 from robot.sim.backend import SimUR5e
@@ -73,6 +72,14 @@ class EpisodeOptions:
     #: and the controller's outputs; returning True ends the episode there (the tuner's
     #: shared reference episodes). It only reads: the episode up to the stop is unchanged.
     observer: CycleObserver | None = field(default=None, repr=False, compare=False)
+    #: Handed every cycle's record after the recorder (``write(record)``): the live viewer's
+    #: feed (``handover.view.feed.ViewerFeed``), which never blocks and sends nothing back.
+    #: The caller owns it (closes it after the episode).
+    viewer: Any = field(default=None, repr=False, compare=False)
+
+    #: Times the loop's stages (``handover bench``); None: the loop measures its total only.
+    probe: CycleProbe | None = field(default=None, repr=False, compare=False)
+
     #: Draw timeline.png (with ``write``); the fault soak writes only the log and summary.
     plot: bool = True
     #: The fault soak's hook (benchmarks and tests only): wraps the world and the clock to
@@ -86,6 +93,12 @@ class FaultInjector(Protocol):
     def attach(
         self, sim: SimUR5e, loop: HandoverLoop, world: World, clock: LoopClock
     ) -> tuple[World, LoopClock]: ...
+
+
+def home_configuration(model: UR5eModel, rotation_base: np.ndarray) -> np.ndarray:
+    """The joint configuration [rad] that puts the flange at :data:`HOME_POSITION_M` with the
+    orientation ``rotation_base`` (3x3, base frame), elbow up."""
+    return solve_ik(model, pin.SE3(rotation_base, np.array(HOME_POSITION_M)), HOME_SEED_RAD)
 
 
 def load_controller_config(path: Path | None) -> ControllerConfig:
@@ -104,17 +117,13 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
     """Run ``scenario`` and return its summary (the ``summary.json`` keys)."""
     options = options or EpisodeOptions()
     config = options.controller or load_controller_config(options.config_path)
-    params = load_sim_params(overrides=scenario.sensor)
-    sim_rng, person_rng = episode_rngs(scenario)
-
     model = UR5eModel(tool=ROBOTIQ_2F85)
     rotation = rotation_from_rpy(scenario.handover.orientation_rpy)
-    q_home = solve_ik(model, pin.SE3(rotation, np.array(HOME_POSITION_M)), HOME_SEED_RAD)
-    sim = SimUR5e(params, payload_truth(scenario), sim_rng, q_home)
-    away = away_from_robot(scenario.handover.position_m, "handover.position_m")
-    person = SimulatedPerson(scenario.taker, person_rng, scenario.payload.mass_kg, away)
-    sim_world = SimWorld(sim, model, person, FaultSchedule(scenario.faults))
-    loop = build_loop(sim, model, config, scenario.handover.position_m, rotation)
+    sim_world = build_sim_world(scenario, model, home_configuration(model, rotation))
+    sim = sim_world.sim
+    loop = build_loop(
+        sim, model, config, scenario.handover.position_m, rotation, probe=options.probe
+    )
     out_dir = make_out_dir(options.out_dir, scenario.name) if options.write else None
     progress = Progress(options.stream if options.progress else None, scenario.name)
     world: World = sim_world
@@ -139,6 +148,7 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
                 recorder,
                 progress,
                 options.observer,
+                options.viewer,
             )
             wall_s = time.perf_counter() - wall_start
             summary = tracker.summary(loop, sim.steps * sim.period_s, wall_s)
@@ -148,6 +158,8 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
             t_presented = sim_world.phase_start.get("present")
             summary["t_presented"] = None if t_presented is None else round(t_presented, 4)
             summary["faults_injected"] = sim_world.faults.injected
+            if options.realtime:  # paced by the wall clock: its overruns and slack
+                summary["clock"] = clock.stats().as_dict()
             summary["out_dir"] = str(out_dir) if out_dir is not None else None
             signal_name = stop_reason()
             if signal_name is not None:
@@ -211,8 +223,13 @@ def build_loop(
     tool: InertialParams = ROBOTIQ_2F85,
     home_position_m: tuple[float, float, float] = HOME_POSITION_M,
     compensator: Compensator | None = None,
+    compensation: CompensationSettings | None = None,
+    probe: CycleProbe | None = None,
 ) -> HandoverLoop:
     """The controller stack (controller, shipped detector, Ruckig limits) on ``backend``.
+    ``compensator``: where the contact wrench comes from (default: the wrist compensation
+    with ``compensation``'s settings; its start-up route map runs from home to the handover
+    pose).
 
     The detector's network runs in numpy, on one thread (torch, if something else imported
     it, is held to one thread too): for a window this small, more threads only add
@@ -240,4 +257,7 @@ def build_loop(
         rotation,
         limits,
         compensator=compensator,
+        compensation=compensation,
+        route_m=(home_position_m, handover_position_m),
+        probe=probe,
     )

@@ -16,13 +16,23 @@ compute. The stages, each a method with one job:
    object's load is modelled: its weight would read as contact);
 5. **decide** (:meth:`_decide`): the controller's step: gripper command, motion commands and
    the sensing requests (re-zero the bias, the object's load on or off). The requests are
-   applied right after, in one place (:meth:`_apply_sensing_requests`): the next reading is
-   compensated under them;
-6. **move** (:meth:`_move`): plan the new motion commands (IK, Ruckig target), then take the
-   trajectory's sample for this cycle;
+   applied in one place (:meth:`_apply_sensing_requests`), at the start of the next cycle,
+   before its reading is compensated: the next reading is compensated under them, and the
+   cycle that changed state does not also pay for the reconfiguration (docs/realtime.md);
+6. **move** (:meth:`_move`): apply the new motion commands (a goal's IK solved ahead, or
+   spread over the following cycles while the arm holds: :mod:`handover.planning`), take one
+   step of planning on a quiet cycle, then the trajectory's sample for this cycle (Ruckig);
 7. **command** (:meth:`_command`): the joint target, and the gripper when its command changes;
 8. **record** (:meth:`_record`): the cycle's :class:`~handover.record.cycle.CycleRecord`, with
    the ground truth a simulated world hands in (``truth``), built once and never changed.
+
+Every cycle is bounded (docs/realtime.md): no cycle solves a whole IK, sends more than one
+chart event (the controller holds the rest back a cycle) or plans on a cycle that already
+classifies, sends an event or reconfigures the sensing. :meth:`HandoverLoop.request_stop` is
+the one entry point for a safe stop (a signal, the real arm's protective stop, an operator):
+the controller's next decision takes the chart to ``stopped``. An optional
+:class:`CycleProbe` (``probe``) times the stages for ``handover bench``; without one the
+cycle measures only its total.
 
 The chart's state after a cycle's decision sets how the next cycle senses (drift tracking,
 detection, grasp tracking: one lookup per state change). The loop sees only what a real arm
@@ -37,9 +47,11 @@ command stays closed and the arm brakes to a stop.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
@@ -49,15 +61,22 @@ import pinocchio as pin
 from behaviors.commands import Hold, MotionCommand, MoveTo, Resume, Stop
 from behaviors.controller import ControllerInputs, ControllerOutputs, HandoverController
 from behaviors.states import BEFORE_LOAD_MODEL, NO_DRIFT_TRACKING, ChartState
+from handover.planning import GoalKey, MotionPlanner, goal_key
 from handover.record.cycle import CycleRecord
 from perception.detector import GestureDetector
 from perception.gestures import LABELS, GestureEvent
 from robot.backend import Backend, GripperState, RobotState
-from robot.compensation import ContactWrench, JointAccelerationEstimator, WristCompensator
+from robot.compensation import (
+    CompensationSettings,
+    ContactWrench,
+    JointAccelerationEstimator,
+    WristCompensator,
+    mounting_tilt,
+)
 from robot.errors import RobotError
 from robot.identification import HeldMassEstimator
-from robot.ik import solve_ik
 from robot.model import InertialParams, UR5eModel
+from robot.route_map import RouteMapLearner
 from robot.trajectory import JointTrajectory, MotionLimits
 
 #: Time constant of the held-mass estimate [s]. The gate reads it every cycle, so its lag is
@@ -70,6 +89,8 @@ NO_CONTACT_N = (0.0, 0.0, 0.0)
 #: The static identification does not observe inertia; at the slow speeds used near people
 #: its rotational term is far below the sensor's noise (a 1 kg cube: 1e-3 kg m^2).
 OBJECT_CUBE_SIDE_M = 0.08
+#: Cycles of the grasp's last readings the mounting tilt is learned from (0.1 s at 500 Hz).
+GRASP_RECENT_CYCLES = 50
 
 
 def _frozen(value: np.ndarray) -> np.ndarray:
@@ -108,6 +129,23 @@ class Compensator(Protocol):
     def rezero(self) -> np.ndarray: ...
 
     def set_load(self, load: InertialParams) -> None: ...
+
+
+class CycleProbe(Protocol):
+    """Times a cycle's stages (``handover bench``; :class:`handover.bench.StageProbe`).
+
+    :meth:`begin` starts a cycle; :meth:`mark` ends the stage named (the time since the last
+    mark is that stage's); :meth:`end` gives the cycle's record and what it called: Ruckig's
+    update (``moved``) and a planning step (``planned``). The driver may mark more stages
+    after :meth:`end` (the log written: ``record``; the simulated world: ``world``)."""
+
+    def begin(self) -> None: ...
+
+    def mark(self, stage: str) -> None: ...
+
+    def end(
+        self, record: CycleRecord, outputs: ControllerOutputs | None, moved: bool, planned: bool
+    ) -> None: ...
 
 
 class _Sensing(NamedTuple):
@@ -190,7 +228,12 @@ class HandoverLoop:
     real arm). ``orientation_base``: the flange orientation (3x3, base frame) used for every
     motion goal; ``limits``: joint speed limits near people. ``compensator``: where the
     contact wrench comes from (default: a :class:`~robot.compensation.WristCompensator` with
-    a zero bias, re-zeroed at rest after the start-up cycles, :meth:`zero_sensor`).
+    a zero bias and ``compensation``'s settings, re-zeroed at rest after the start-up cycles,
+    :meth:`zero_sensor`). What the compensation learns about the arm (the sensor's mounting
+    tilt at the grasp, the start-up route map) it learns only into a ``WristCompensator``.
+    ``route_m``: the flange positions (base frame) of the route's two ends, home and the
+    handover pose, for the start-up route map (:meth:`map_route`, with
+    ``compensation.route_map``).
     """
 
     def __init__(
@@ -204,17 +247,36 @@ class HandoverLoop:
         limits: MotionLimits,
         tcp_offset_m: float = 0.15,
         compensator: Compensator | None = None,
+        compensation: CompensationSettings | None = None,
+        route_m: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None,
+        probe: CycleProbe | None = None,
     ) -> None:
         self.backend = backend
         self.model = model
         self.controller = controller
         self.detector = detector
         self.tool = tool
-        self._rotation_goal = np.asarray(orientation_base, float)
+        self.probe = probe
+        self.planner = MotionPlanner(model, np.asarray(orientation_base, float))
+        self._cycles = 0  # cycles run (start-up cycles included): the planner's clock
+        self._waiting: GoalKey | None = None  # a move whose goal is being solved
+        self._waiting_held = False  # ... and a Hold came after it: start it held
+        #: The last decision's sensing requests (and its cycle's sensor orientation), applied
+        #: at the start of the next cycle.
+        self._requests: tuple[ControllerOutputs, np.ndarray, np.ndarray] | None = None
+        self._prepared_goals: tuple[tuple[float, float, float], ...] = ()
+        self._prepared_seed: np.ndarray | None = None
         state = backend.read()
         if compensator is None:
-            compensator = WristCompensator(model, np.zeros(6), tool)
+            compensator = WristCompensator(model, np.zeros(6), tool, compensation)
         self.compensator = compensator
+        #: The compensator the loop teaches what it learns of the arm (None: it learns nothing).
+        self._learning = compensator if isinstance(compensator, WristCompensator) else None
+        self.route_m = route_m
+        #: The start-up runs :meth:`map_route` (the compensation's ``route_map`` setting).
+        self.maps_route = bool(
+            self._learning is not None and self._learning.settings.route_map and route_m
+        )
         self.held = HeldMassEstimator(
             tool.mass_kg, gripper_mass_kg=tool.mass_kg, time_constant_s=HELD_MASS_TAU_S
         )
@@ -245,10 +307,15 @@ class HandoverLoop:
         self._observed = False  # observe() has run (the zeroing note is logged once)
         # Mean compensated wrench over the last grasp settle (gripper-only model), for the COM.
         self._grasp_mean = np.zeros(6)
+        #: The last 0.1 s of that wrench's force (the object held by then), for the weight's
+        #: direction and noise (the mounting tilt).
+        self._grasp_recent: deque[np.ndarray] = deque(maxlen=GRASP_RECENT_CYCLES)
         self._grasp_n = 0
         self.grasp: GraspEstimate | None = None
         self.last_outputs: ControllerOutputs | None = None
-        self._stop_request: str | None = None  # request_stop's reason, for the next cycle
+        # The last decision's inputs and reading (stop_on_arm).
+        self._last_inputs: ControllerInputs | None = None
+        self._last_read: tuple[RobotState, _Sensed] | None = None
 
     # -- the cycle -------------------------------------------------------------------------------
     def cycle(self, cycle_overrun: bool = False, truth: TruthSource | None = None) -> CycleRecord:
@@ -256,33 +323,56 @@ class HandoverLoop:
 
         ``cycle_overrun``: the previous cycle missed its deadline. ``truth``: the simulated
         world's ground truth at this cycle's time, for the record only."""
+        probe = self.probe
+        if probe is not None:
+            probe.begin()
         state = self.backend.read()
         t0 = time.perf_counter_ns()
         c0 = time.thread_time_ns()
+        if probe is not None:
+            probe.mark("read")
         t = state.t_s
         sensing = self._sensing
         sensed = _NOTHING_SENSED  # until compensated (an exception before: nothing)
         events: tuple[GestureEvent, ...] = ()
         probabilities: dict[str, float] | None = None
-        if self._stop_request is not None:  # request_stop placeholder
-            self._take_stop_request(t)
+        requests, self._requests = self._requests, None
         try:
+            if requests is not None:  # the last decision's: before this reading is compensated
+                self._apply_sensing_requests(*requests)
             sensed = self._compensate(state, sensing.track_drift)
             if sensed.contact is not None:
                 self._estimate_load(sensed.contact, sensing.track_grasp)
+                if probe is not None:
+                    probe.mark("compensate")
                 if sensing.detect:
                     events, probabilities = self._detect(t, sensed.contact.wrench_contact_sensor)
+            if probe is not None:
+                probe.mark("detect")
             outputs = self._decide(state, sensed, events, cycle_overrun)
-            self._apply_sensing_requests(outputs, sensed.rotation_base_sensor)
+            if outputs.rezero_bias or outputs.load_changed is not None:
+                self._requests = (outputs, sensed.rotation_base_sensor, state.q_rad)
         except Exception as exc:  # any failure: fault, hold the object, brake
             outputs = self._fail(t, f"{type(exc).__name__}: {exc}")
-        outputs = self._move(t, outputs)
+        if probe is not None:
+            probe.mark("decide")
+        # The cycles that already send a chart event, classify or reconfigure the sensing
+        # take no planning step.
+        quiet = not (outputs.events_sent or probabilities is not None or requests is not None)
+        moved = not self.trajectory.done
+        outputs, planned = self._move(t, outputs, quiet)
+        moved = moved or not self.trajectory.done
+        if probe is not None:
+            probe.mark("plan")
         self._command(self._q_cmd, outputs.gripper_cmd_closed)
+        if probe is not None:
+            probe.mark("command")
         compute_us = (time.perf_counter_ns() - t0) / 1000.0
         compute_cpu_us = (time.thread_time_ns() - c0) / 1000.0
         self.last_outputs = outputs
         changed = self._note_state(outputs.state)
-        return self._record(
+        self._cycles += 1
+        record = self._record(
             state,
             sensed,
             compute_us,
@@ -292,6 +382,42 @@ class HandoverLoop:
             events=events,
             gate=outputs.gate.as_dict() if outputs.gate is not None else None,
             truth=truth(t) if truth is not None else None,
+        )
+        if probe is not None:
+            probe.mark("record")
+            probe.end(record, outputs, moved, planned)
+        return record
+
+    def request_stop(self, reason: str) -> None:
+        """Stop safely, for ``reason`` (kept in the summary's ``stop_reason``): the one entry
+        point for every stop (a signal, the real arm's protective stop, an operator). The
+        controller's next decision takes the chart to ``stopped`` from any operating state:
+        the arm brakes on a Ruckig stop and holds, the gripper command stays (closed on a
+        held object, open in a release already under way). Only sets a flag: safe to call
+        from a signal handler or between cycles."""
+        self.controller.request_stop(reason)
+
+    def stop_on_arm(self, reason: str) -> CycleRecord | None:
+        """The arm's own controller has stopped it (a protective or emergency stop, a stopped
+        program): the chart takes the safe stop for ``reason`` in one more decision, a period
+        after the last cycle, on that cycle's reading, and nothing is commanded (the arm holds
+        where its controller stopped it; the gripper command stays as it was). Returns that
+        decision's record (for the tracker and the log), or None when no cycle has run."""
+        inputs, last = self._last_inputs, self._last_read
+        if inputs is None or last is None:
+            return None
+        state, sensed = last
+        t = inputs.t_s + self.backend.period_s
+        self.controller.request_stop(reason)
+        outputs = self.controller.step(inputs._replace(t_s=t, events=(), cycle_overrun=False))
+        self.last_outputs = outputs
+        return self._record(
+            dataclasses.replace(state, t_s=t),
+            sensed,
+            0.0,
+            0.0,
+            chart_state=self._note_state(outputs.state),
+            notes=[f"stopped by the arm's controller: {reason}"],
         )
 
     def observe(self) -> CycleRecord:
@@ -303,9 +429,14 @@ class HandoverLoop:
         t0 = time.perf_counter_ns()
         c0 = time.thread_time_ns()
         sensed = self._compensate(state, track_drift=False)
+        classified = False
         if sensed.contact is not None:
-            self._detect(state.t_s, sensed.contact.wrench_contact_sensor)
+            classified = (
+                self._detect(state.t_s, sensed.contact.wrench_contact_sensor)[1] is not None
+            )
+        self._plan_ahead(quiet=not classified)
         self._command(self._q_cmd, None)
+        self._cycles += 1
         noted, self._observed = self._observed, True
         return self._record(
             state,
@@ -322,22 +453,47 @@ class HandoverLoop:
         self.compensator.rezero()
         self.detector.reset(baseline_n=NO_CONTACT_N)
 
-    # -- the stop request (placeholder) ----------------------------------------------------------
-    def request_stop(self, reason: str) -> None:
-        """The entry point for a stop requested from outside the cycle (a signal, an operator):
-        it takes effect on the next cycle's decision and never opens the gripper.
+    def map_route(self, settle_s: float = 0.3) -> Iterator[CycleRecord]:
+        """A start-up with nothing held, after :meth:`zero_sensor`: move along the route (home
+        to the handover pose and back, at the motion limits) learning its map (the
+        compensation's ``route_map``), then hold still ``settle_s`` [s] and re-zero the bias
+        under the new model. The far end's joints come from the planner (solved ahead from
+        the rest joints, or one step per cycle while the arm rests here). Yields each
+        cycle's record after commanding it (the caller syncs, as for :meth:`observe`).
+        Needs ``route_m`` and a ``WristCompensator``."""
+        learning = self._learning
+        if self.route_m is None or learning is None:
+            raise RobotError("map_route needs the route's ends (route_m) and a WristCompensator")
+        q_home = self._q_cmd
+        key = goal_key(self.route_m[1], q_home)
+        if not self.planner.ready(key, self._cycles):
+            self.planner.request(key)
+        while not self.planner.ready(key, self._cycles):
+            self.planner.work(self._cycles)
+            yield self._route_cycle(None, [])
+        learner = RouteMapLearner(np.array(q_home), self.planner.take(key, self._cycles))
+        notes = ["mapping the route with nothing held"]
+        for goal in (learner.q_to_rad, np.array(q_home)):
+            self.trajectory.set_target(goal)
+            while not self.trajectory.done:
+                yield self._route_cycle(learner, notes)
+                notes = []
+        learning.set_route_map(learner.fit(learning.bias))
+        for _ in range(int(round(settle_s / self.backend.period_s))):
+            yield self._route_cycle(None, [])
+        learning.rezero()
 
-        PLACEHOLDER until the chart's own stop event lands: the next cycle faults the
-        controller with ``reason`` (the arm brakes and holds, the gripper command stays
-        closed), which is what the stop must guarantee at least."""
-        self._stop_request = f"stop requested: {reason}"
-
-    def _take_stop_request(self, t: float) -> None:
-        request, self._stop_request = self._stop_request, None
-        if request is not None:
-            self.controller.fault(t, request)
-
-    # -- end of the stop request placeholder ------------------------------------------------------
+    def _route_cycle(self, learner: RouteMapLearner | None, notes: list[str]) -> CycleRecord:
+        """One cycle of :meth:`map_route`: read, compensate, feed the learner, step the
+        motion, command, record."""
+        state = self.backend.read()
+        sensed = self._compensate(state, track_drift=False)
+        if learner is not None and sensed.contact is not None and self._learning is not None:
+            learner.add(state.q_rad, state.wrench_sensor, self._learning.last_load_wrench)
+        self._q_cmd = self.trajectory.step().q_rad  # read-only (JointSample)
+        self._command(self._q_cmd, None)
+        self._cycles += 1
+        return self._record(state, sensed, 0.0, 0.0, notes=notes)
 
     # -- 2. compensate ---------------------------------------------------------------------------
     def _compensate(self, state: RobotState, track_drift: bool) -> _Sensed:
@@ -369,8 +525,10 @@ class HandoverLoop:
         if track_grasp:
             self._grasp_n = min(self._grasp_n + 1, 100)
             self._grasp_mean += (contact.wrench_contact_sensor - self._grasp_mean) / self._grasp_n
+            self._grasp_recent.append(contact.wrench_contact_sensor[:3])
         elif self._grasp_n:
             self._grasp_mean[:] = 0.0
+            self._grasp_recent.clear()
             self._grasp_n = 0
 
     # -- 4. detect -------------------------------------------------------------------------------
@@ -402,24 +560,29 @@ class HandoverLoop:
             held_mass_kg=self.held.object_mass_kg,
             gripper_is_closed=state.gripper is GripperState.CLOSED,
             gripper_is_open=state.gripper is GripperState.OPEN,
-            motion_done=self.trajectory.done,
+            motion_done=self.trajectory.done and self._waiting is None,
             flange_position_base_m=sensed.flange_position_base_m,
             events=events,
             active_gesture=self.detector.current,
             cycle_overrun=cycle_overrun,
         )
+        self._last_inputs = inputs
+        self._last_read = (state, sensed)
         return self.controller.step(inputs)
 
-    def _apply_sensing_requests(self, outputs: ControllerOutputs, rotation: np.ndarray) -> None:
-        """Reconfigure the sensing side as the decision asks (the one place it changes during
-        an episode): the object's load on (with its centre of mass from the grasp's mean
-        wrench, ``rotation``: this cycle's sensor orientation) or off, and a bias re-zero."""
+    def _apply_sensing_requests(
+        self, outputs: ControllerOutputs, rotation: np.ndarray, q_rad: np.ndarray
+    ) -> None:
+        """Reconfigure the sensing side as a decision asks (the one place it changes during
+        an episode), before the next reading: the object's load on (with its centre of mass
+        from the grasp's mean wrench, ``rotation``: the decision cycle's sensor orientation,
+        and the sensor's mounting tilt learned from the object's weight, the arm at rest at
+        the decision cycle's ``q_rad``) or off, and a bias re-zero."""
         if outputs.load_changed == "with_object":
             mass = outputs.expected_mass_kg or 0.0
             gravity_sensor = rotation.T @ self._gravity_dir_base
-            self.grasp = grasped_object_from_residual(
-                self._grasp_mean, gravity_sensor, mass, self._com_prior
-            )
+            mean = self._learn_mounting(gravity_sensor, q_rad)
+            self.grasp = grasped_object_from_residual(mean, gravity_sensor, mass, self._com_prior)
             obj = InertialParams.solid_cube(mass, self.grasp.com_m, OBJECT_CUBE_SIDE_M)
             load = self.tool.combined(obj)
             self.compensator.set_load(load)
@@ -434,35 +597,91 @@ class HandoverLoop:
             except RobotError:
                 pass  # no readings under this load yet: keep the bias; the next re-zero will do
 
+    def _learn_mounting(self, gravity_sensor: np.ndarray, q_rad: np.ndarray) -> np.ndarray:
+        """With the compensation's ``mounting_tilt`` on, the sensor's tilt from the grasped
+        object's weight (the grasp's recent "contact" force): the compensator models it from
+        now on. Returns the grasp's mean wrench in the model's axes (for the centre of mass)."""
+        mean = self._grasp_mean
+        recent = self._grasp_recent
+        learning = self._learning
+        if learning is None or not learning.settings.mounting_tilt or len(recent) < 2:
+            return mean
+        forces = np.asarray(recent)
+        std = float(np.sqrt(np.mean(np.var(forces, axis=0, ddof=1))))
+        tilt = mounting_tilt(forces.mean(axis=0), gravity_sensor, std, len(forces))
+        if tilt is None:
+            return mean
+        learning.set_mounting(tilt, q_rad)
+        return np.concatenate((tilt @ mean[:3], tilt @ mean[3:]))
+
     # -- 6. move ---------------------------------------------------------------------------------
-    def _move(self, t: float, outputs: ControllerOutputs) -> ControllerOutputs:
-        """Plan this cycle's motion commands, then step the trajectory (``_q_cmd``). A failure
-        of either faults the controller now; returns the outputs that stand (the fault's)."""
+    def _move(
+        self, t: float, outputs: ControllerOutputs, quiet: bool
+    ) -> tuple[ControllerOutputs, bool]:
+        """Apply this cycle's motion commands, start a move whose goal was solved on an
+        earlier cycle, plan one step ahead when ``quiet``, then step the trajectory
+        (``_q_cmd``). A failure faults the controller now; returns the outputs that stand (the
+        fault's) and whether a planning step ran."""
         try:
             for motion in outputs.motions:
-                self._plan(motion)
+                self._apply(motion)
+            self._start_solved_move()
         except Exception as exc:
             outputs = self._fail(t, f"{type(exc).__name__}: {exc}")
+        planned = self._plan_ahead(quiet)
         try:
             self._q_cmd = self.trajectory.step().q_rad  # read-only (JointSample)
         except Exception as exc:  # Ruckig refused: the last command stands (the arm holds)
             outputs = self._fail(t, f"motion: {exc}")
-        return outputs
+        return outputs, planned
 
-    def _plan(self, motion: MotionCommand) -> None:
+    def _apply(self, motion: MotionCommand) -> None:
         if isinstance(motion, MoveTo):
-            target = pin.SE3(self._rotation_goal, np.asarray(motion.position_base_m, float))
-            q_goal = solve_ik(self.model, target, self._q_cmd)
-            self.trajectory.set_target(q_goal)
+            # The joints commanded now seed the solve: a goal solved ahead from the same
+            # rest joints is this very solve, done earlier.
+            self._waiting = goal_key(motion.position_base_m, self._q_cmd)
+            self._waiting_held = False
+            if not self.planner.ready(self._waiting, self._cycles):
+                self.planner.request(self._waiting)
         elif isinstance(motion, Hold):
+            self._waiting_held = self._waiting is not None
             self.trajectory.hold()
         elif isinstance(motion, Resume):
+            if self._waiting is not None:
+                self._waiting_held = False
             self.trajectory.resume()
         elif isinstance(motion, Stop):
+            self._waiting = None
             self.trajectory.stop()
+
+    def _start_solved_move(self) -> None:
+        """Start the waiting move once its goal was solved on an earlier cycle (the current
+        motion, if any, goes on until then)."""
+        key = self._waiting
+        if key is None or not self.planner.ready(key, self._cycles):
+            return
+        self._waiting = None
+        self.trajectory.set_target(self.planner.take(key, self._cycles))
+        if self._waiting_held:
+            self.trajectory.hold()
+
+    def _plan_ahead(self, quiet: bool) -> bool:
+        """Queue the goals the chart will need while the arm rests (seeded with the joints it
+        rests at); on a quiet cycle take one planning step. True if a step ran."""
+        if self._waiting is None and self.trajectory.done:
+            goals, seed = self.controller.goals_ahead(), self._q_cmd
+            # At rest the command is one read-only array: once its goals are queued, done.
+            if goals is not self._prepared_goals or seed is not self._prepared_seed:
+                self._prepared_goals, self._prepared_seed = goals, seed
+                for goal in goals:
+                    self.planner.prepare(goal_key(goal, seed))
+        if not quiet or self.planner.idle:
+            return False
+        return self.planner.work(self._cycles)
 
     def _fail(self, t: float, reason: str) -> ControllerOutputs:
         """Fault the controller; brake the trajectory. The gripper command stays closed."""
+        self._waiting = None
         try:
             self.trajectory.stop()
         except Exception:

@@ -9,7 +9,8 @@ chart state, releasing and verify included, and faults that are not the sensor's
 
 - a sensor fault of the simulator (``nan``, ``stale``, ``saturate``, ``spike``,
   ``bias_jump``, ``dropout``; :mod:`robot.sim.sensor`) for ``duration_s``;
-- ``overrun``: the loop's clock reports a missed deadline every cycle for ``duration_s``;
+- ``overrun``: the loop's clock reports a missed deadline every cycle for ``duration_s``
+  (one late cycle is ridden out; :data:`OVERRUN_CYCLES_MAX` in a row are the safe stop);
 - ``exception``: the next call of one stage's work (``compensate``: the compensator's
   update; ``detect``: the detector's push; ``move``: the trajectory's step) raises.
 
@@ -61,8 +62,8 @@ STATES: dict[ChartState, float] = {
     ChartState.TRANSPORT_PAUSED: 0.2,
     ChartState.RETREAT_PAUSED: 0.1,
 }
-#: The states in which the controller has stopped for good: a fault's end, or a safe stop.
-STOPPED = frozenset({ChartState.FAULT, ChartState.SAFE_HOLD})
+#: The states in which the controller has stopped for good: a fault's end, or the safe stop.
+STOPPED = frozenset({ChartState.FAULT, ChartState.STOPPED})
 
 
 class InjectedError(RuntimeError):
@@ -204,20 +205,25 @@ def draw_fault(
     return InjectedFault(kind, state, round(delay_s, 4), round(duration_s, 4), magnitude, stage)
 
 
-#: Cycles of identical readings the frozen rule allows (sim_configs/controller.toml), and
-#: the safety rules' contact force limit [N]: what :func:`should_detect` assumes.
+#: Cycles of identical readings the frozen rule allows, late cycles in a row that request the
+#: safe stop (sim_configs/controller.toml), and the safety rules' contact force limit [N]:
+#: what :func:`should_detect` assumes.
 FROZEN_CYCLES_MAX = 10
+OVERRUN_CYCLES_MAX = 2
 FORCE_LIMIT_N = 40.0
 
 
 def should_detect(fault: InjectedFault, period_s: float = 0.002) -> bool | None:
     """True: the safety rules must catch ``fault`` (a NaN, a saturated reading, a dropout's
-    zeros, a reading frozen past the frozen rule, a force step past the force limit, an overrun, an
-    exception). False: a tolerated disturbance (a short spike or freeze, a small bias step),
-    which must never drop the object. None: between the two, counted apart."""
+    zeros, a reading frozen past the frozen rule, a force step past the force limit, late
+    cycles in a row (the safe stop), an exception). False: a tolerated disturbance (a short
+    spike or freeze, a small bias step, one late cycle), which must never drop the object.
+    None: between the two, counted apart."""
     kind = fault.kind
-    if kind in ("nan", "saturate", "dropout", "overrun", "exception"):
+    if kind in ("nan", "saturate", "dropout", "exception"):
         return True
+    if kind == "overrun":
+        return max(1, round(fault.duration_s / period_s)) >= OVERRUN_CYCLES_MAX
     frozen_s = (FROZEN_CYCLES_MAX + 2) * period_s
     if kind == "stale":
         if fault.duration_s >= frozen_s + period_s:

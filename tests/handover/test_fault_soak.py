@@ -86,3 +86,5 @@ def test_what_the_safety_rules_must_catch() -> None:
     assert should_detect(fault("bias_jump", 5.0, -2.0)) is False
     assert should_detect(fault("bias_jump", 5.0, 10.0)) is False
     assert should_detect(fault("spike", 1.0, 10.0)) is None  # in between: counted apart
+    assert should_detect(fault("overrun", 0.002)) is False  # one late cycle is ridden out
+    assert should_detect(fault("overrun", 0.004)) is True  # two in a row: the safe stop

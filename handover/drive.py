@@ -7,7 +7,7 @@ the time limit, handing each cycle's record to the world (:class:`World`), the t
 progress display, the recorder and an observer, in that order. A stop signal recorded by
 :mod:`handover.signals` reaches the loop as :meth:`~handover.loop.HandoverLoop.request_stop`
 on the next cycle; the episode then runs on for the stop to complete (at most
-:data:`STOP_CYCLES`) and ends.
+:data:`STOP_CYCLES`) and ends. A signal after the controller is done changes nothing.
 """
 
 from __future__ import annotations
@@ -129,7 +129,8 @@ def _drive(
     probe = loop.probe
     for _ in range(int(round(time_limit_s / backend.period_s))):
         # -- the stop-request check (a signal's request, handover.signals) --
-        stop = stop_reason() if stop_left < 0 else None
+        # (once the controller is done, the tail runs out as it would: nothing is left to stop)
+        stop = stop_reason() if stop_left < 0 and tail < 0 else None
         if stop is not None:
             loop.request_stop(stop)
             stop_left = STOP_CYCLES

@@ -162,7 +162,11 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
                 summary["clock"] = clock.stats().as_dict()
             summary["out_dir"] = str(out_dir) if out_dir is not None else None
             signal_name = stop_reason()
-            if signal_name is not None:
+            # Interrupted: the stop was taken, or came before the controller started; a
+            # signal after the chart's own end leaves the episode's outcome as it is.
+            if signal_name is not None and (
+                tracker.t_stop_request is not None or not tracker.final_state
+            ):
                 mark_interrupted(summary, signal_name, tracker.t_stop_request)
             if recorder is not None:
                 recorder.write_metadata({"summary": json.dumps(summary)})
@@ -172,7 +176,8 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
             progress.close()
         if out_dir is not None:
             finish_outputs(out_dir, summary, plot=options.plot)
-    if signal_name is not None:
+    # A signal while the files were written was only recorded: the command ends now.
+    if stop_reason() is not None:
         raise_if_interrupted(interrupted_line(summary, out_dir))
     return summary
 
@@ -189,14 +194,18 @@ def mark_interrupted(summary: dict[str, Any], signal_name: str, t_s: float | Non
 
 
 def interrupted_line(summary: dict[str, Any], out_dir: Path | None) -> str:
-    """The one line a stop signal leaves on stderr: what happened and where the files are."""
-    t_s = summary.get("t_interrupted")
-    when = f"at t = {t_s:.3f} s" if isinstance(t_s, float) else "before the controller started"
+    """The one line a stop signal leaves on stderr: what happened and where the files are
+    (also for a signal that came after the episode's own end, while its files were written)."""
     where = (
         f"log {out_dir / 'episode.mcap'}, summary {out_dir / 'summary.json'}"
         if out_dir is not None
         else "no files written"
     )
+    if summary.get("outcome") != "interrupted":
+        signal_name = stop_reason()
+        return f"stopped by {signal_name} after the episode ended ({summary['outcome']}); {where}"
+    t_s = summary.get("t_interrupted")
+    when = f"at t = {t_s:.3f} s" if isinstance(t_s, float) else "before the controller started"
     state = summary.get("final_state") or "not started"
     return f"stopped by {summary.get('interrupted_by')} {when}: chart {state}; {where}"
 

@@ -31,6 +31,7 @@ from typing import Any, Literal
 import numpy as np
 
 from behaviors.config import ControllerConfig
+from behaviors.states import ChartState
 from handover.clock import SimClock
 from handover.config import from_mapping
 from handover.drive import ZERO_CYCLES, drive
@@ -226,10 +227,16 @@ def replay_episode(
     summary["recorded"] = {
         k: recorded.get(k) for k in ("outcome", "t_release_cmd", "release_latency_s")
     }
+    if recorded:
+        recorded_states = [s["state"] for s in recorded.get("states", [])]
+        recorded_release = recorded.get("t_release_cmd")
+    else:  # a log cut short has no summary: its /chart/state messages say what was decided
+        recorded_states = log.state_names
+        releasing = [t for t, state in log.states if state == ChartState.RELEASING]
+        recorded_release = round(releasing[0], 4) if releasing else None
     summary["same_decisions"] = bool(
-        recorded
-        and [s["state"] for s in summary["states"]]
-        == [s["state"] for s in recorded.get("states", [])]
-        and summary["t_release_cmd"] == recorded.get("t_release_cmd")
+        recorded_states
+        and [s["state"] for s in summary["states"]] == recorded_states
+        and summary["t_release_cmd"] == recorded_release
     )
     return summary

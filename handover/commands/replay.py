@@ -44,9 +44,13 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(f"{s['t']:8.3f} s  {s['state']}\n")
     latency = summary["release_latency_s"]
     lat = f", release latency {latency * 1e3:.0f} ms" if isinstance(latency, float) else ""
+    recorded = (
+        f"outcome {rec.get('outcome')}, release at {rec.get('t_release_cmd')} s"
+        if rec.get("outcome") is not None
+        else "no summary (the log was cut short)"
+    )
     sys.stdout.write(
         f"replayed ({summary['source']}): outcome {summary['outcome']}{lat}; recorded: "
-        f"outcome {rec.get('outcome')}, release at {rec.get('t_release_cmd')} s; "
-        f"{'same' if summary['same_decisions'] else 'different'} decisions\n"
+        f"{recorded}; {'same' if summary['same_decisions'] else 'different'} decisions\n"
     )
     return 0

@@ -111,6 +111,9 @@ def test_a_stop_signal_stops_safely_and_completes_log_and_summary(
     summary = json.loads((out / "summary.json").read_text())
     assert summary["outcome"] == "interrupted"
     assert summary["interrupted_by"] == signum.name
+    # The chart's own safe stop took it (HandoverLoop.request_stop), holding the object.
+    assert summary["final_state"] == "stopped" and summary["stop_reason"] == signum.name
+    assert summary["outcome_at_stop"] == "kept"
     t_stop = summary["t_interrupted"]
     assert isinstance(t_stop, float) and t_stop > summary["t_presented"]
 
@@ -164,7 +167,10 @@ def test_a_sigkilled_episode_log_is_read_by_replay(tmp_path: Path) -> None:
     )
     assert replay.returncode == 0, replay.stderr
     assert "ends at byte" in replay.stderr
-    assert json.loads(replay.stdout)["log_end"] == log.end
+    replayed = json.loads(replay.stdout)
+    assert replayed["log_end"] == log.end
+    # Without a summary, the decisions are checked against the log's own /chart/state.
+    assert replayed["states"] and replayed["same_decisions"] is True
 
 
 def test_the_log_writer_finishes_the_file_when_its_parent_is_killed(tmp_path: Path) -> None:
@@ -205,3 +211,28 @@ def test_tune_stops_its_workers_and_writes_no_report_on_a_signal(
     assert rest.strip().splitlines() == [f"handover tune: stopped by {signum.name}"]
     assert stdout == ""
     assert not (out / "report.md").exists() and not (out / "controller.toml").exists()
+
+
+def test_a_signal_after_the_episode_ended_keeps_its_outcome_and_still_ends_the_command(
+    tmp_path: Path,
+) -> None:
+    """A SIGTERM once the chart has reached its own end (the tail, the files being written)
+    leaves the outcome the episode had; the command still ends with 143 after the files."""
+    from handover.episode import EpisodeOptions, run_episode
+    from handover.signals import Interrupted, handled
+    from handover.world.scenario import load_scenario
+
+    def signal_when_done(record: object, outputs: object) -> bool:
+        if getattr(outputs, "done", False):
+            os.kill(os.getpid(), signal.SIGTERM)
+        return False
+
+    out = tmp_path / "run"
+    options = EpisodeOptions(out_dir=out, progress=False, plot=False, observer=signal_when_done)
+    with handled(), pytest.raises(Interrupted) as raised:
+        run_episode(load_scenario("cooperative"), options)
+    assert raised.value.exit_code == 143
+    assert "after the episode ended (released)" in raised.value.message
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "released" and summary["final_state"] == "done"
+    assert read_episode(out / "episode.mcap").summary["outcome"] == "released"

@@ -10,9 +10,10 @@ from what happened earlier. A few tens of thousands of weights: one window costs
 The model file and its JSON header: :mod:`perception.models.detector_header`.
 
 Detecting needs no torch: :meth:`DetectorModel.load` reads the file without it
-(:mod:`perception.models.torch_state_file`; a file that reader does not know falls back to
-``torch.load(weights_only=True)``), and :meth:`DetectorModel.predict_window` runs in numpy
-(:mod:`perception.models.detector_kernel`). The torch module
+(:mod:`perception.models.torch_state_file`, which checks every tensor against its storage;
+a file holding anything else is refused, never handed to ``torch.load``), and
+:meth:`DetectorModel.predict_window` runs in numpy (:mod:`perception.models.detector_kernel`).
+The torch module
 (:mod:`perception.models.detector_net`) is built on first use of :attr:`DetectorModel.net`
 (training, :meth:`DetectorModel.predict_proba`, saving).
 """
@@ -197,15 +198,11 @@ class DetectorModel:
             raise ModelFileError(f"{p}: no such model file")
         try:
             payload = read_state_file(p)
-        except UnsupportedStateFile:  # a file it does not know: torch's own (restricted) reader
-            import torch
-
-            try:
-                payload = torch.load(p, map_location="cpu", weights_only=True)
-            except Exception as exc:  # torch raises many kinds for a damaged file
-                raise ModelFileError(
-                    f"{p}: not a readable model file ({type(exc).__name__})"
-                ) from exc
+        except UnsupportedStateFile as exc:  # never handed to torch: its tensors go unchecked
+            raise ModelFileError(
+                f"{p}: not a detector model file (it holds {exc}; a detector model file holds "
+                "float32 weights in torch.save's zip format)"
+            ) from exc
         except Exception as exc:  # zip, pickle and buffer errors of a damaged file
             raise ModelFileError(f"{p}: not a readable model file ({exc})") from exc
         return cls.from_payload(p, payload)

@@ -4,8 +4,9 @@
 unpickler that knows only a tensor's rebuild, float storages and ``OrderedDict`` (what a
 ``state_dict`` in a plain dict is made of), never importing or calling anything else; the
 tensors come back as numpy arrays. A file naming another of torch's names (another dtype's
-storage, another rebuild) raises :class:`UnsupportedStateFile` (the caller may then try
-``torch.load(weights_only=True)``); any other name is refused.
+storage, another rebuild) raises :class:`UnsupportedStateFile`, any other name
+``pickle.UnpicklingError``: either way the file is refused (the detector's loader hands
+nothing to ``torch.load``, whose tensors this module could not check).
 
 A model file is input like any other: whatever its bytes, reading it neither crashes the
 process nor allocates more than a small multiple of its size. Before anything is built:
@@ -44,7 +45,7 @@ from perception.errors import PerceptionError
 
 
 class UnsupportedStateFile(PerceptionError):
-    """The file holds something the restricted reader does not know (torch reads it)."""
+    """The file holds one of torch's names the restricted reader does not know."""
 
 
 #: The largest model file read [bytes] (the shipped model has 120 KB).

@@ -3,8 +3,8 @@ detector reads one (``read_state_file``, then the model's checks), in this proce
 
 Run as ``python model_file_fuzz.py CASES SEED``: prints one JSON object with the number of
 cases, how each ended (``ok``,
-``refused``: any exception, which ``DetectorModel.load`` turns into one ModelFileError;
-``torch``: handed to torch's own reader, not run here), the largest allocation per case as a
+``refused``: any exception, which ``DetectorModel.load`` turns into one ModelFileError; a
+file naming torch's other storages or rebuilds among them), the largest allocation per case as a
 multiple of the file's size (``tracemalloc``'s peak) and the process's peak resident memory.
 A MemoryError or RecursionError, or a crash, ends the run with a non-zero exit: the test
 that runs it (``test_model_file_fuzz.py``) runs it in a child process, so that a crash is a
@@ -32,10 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from state_file_craft import TensorSpec, archive_bytes, pickle_bytes  # noqa: E402
 
 from perception.models.detector_model import DetectorModel, default_model_path  # noqa: E402
-from perception.models.torch_state_file import (  # noqa: E402
-    UnsupportedStateFile,
-    read_state_file,
-)
+from perception.models.torch_state_file import read_state_file  # noqa: E402
 
 #: Files below this size [bytes] are measured by their allocation alone (the zip reader's and
 #: numpy's fixed costs, tens of KB, dwarf a tiny file's size).
@@ -145,7 +142,7 @@ def _peak_rss_kb() -> float:
 def main(cases: int, seed: int) -> dict[str, object]:
     rng = random.Random(seed)
     shipped = _shipped()
-    counts = {"ok": 0, "refused": 0, "torch": 0}
+    counts = {"ok": 0, "refused": 0}
     worst = 0.0  # the largest allocation per byte of a file of at least SMALL_B
     worst_small = 0  # the largest allocation for a smaller file [bytes]
     start = time.perf_counter()
@@ -163,8 +160,6 @@ def main(cases: int, seed: int) -> dict[str, object]:
             try:
                 DetectorModel.from_payload(path, read_state_file(path))
                 counts["ok"] += 1
-            except UnsupportedStateFile:
-                counts["torch"] += 1
             except (MemoryError, RecursionError):
                 raise
             except Exception:  # DetectorModel.load turns each into one ModelFileError

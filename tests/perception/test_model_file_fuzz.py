@@ -89,6 +89,13 @@ def _bomb_zip() -> bytes:
         ),
         (archive_bytes(b"\x80\x02Nr\xff\xff\xff\x7f.", {}), "memo index 2147483647"),
         (archive_bytes(b"\x80\x02cos\nsystem\n.", {}), "names os.system: not a state file"),
+        (  # another of torch's storages: refused, never handed to torch.load unchecked
+            _model_file(
+                {"w": TensorSpec("0", (4, 4), (4, -1), 3, storage_class="HalfStorage")},
+                {"0": np.zeros(16, dtype=np.float16)},
+            ),
+            "holds torch.HalfStorage",
+        ),
         (
             archive_bytes(pickle_bytes({"a": 1}, {}).replace(b"}", b"(d", 1), {}),
             "opcode DICT",
@@ -106,6 +113,7 @@ def _bomb_zip() -> bytes:
         "binbytes-2GB",
         "memo-index",
         "code",
+        "half-storage",
         "text-opcode",
     ],
 )
@@ -132,7 +140,7 @@ def test_random_and_mutated_model_files_neither_crash_nor_allocate_much() -> Non
     )
     assert done.returncode == 0, done.stderr[-2000:]  # a crash would be -11 (SIGSEGV)
     figures = json.loads(done.stdout)
-    assert figures["ok"] + figures["refused"] + figures["torch"] == 2000
+    assert figures["ok"] + figures["refused"] == 2000
     assert figures["ok"] > 0 and figures["refused"] > 1000  # the mutations reach the checks
     # The storages once, the tensors built (at most twice the file), the model's own copy.
     assert figures["worst_allocation_per_file_byte"] <= 4.0

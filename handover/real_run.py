@@ -33,7 +33,6 @@ How an episode ends on the arm's side:
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import statistics
 import sys
@@ -45,14 +44,21 @@ import numpy as np
 
 from behaviors.config import ControllerConfig
 from handover.clock import ClockStats, DeadlineClock
+from handover.commands.checks import json_text
 from handover.config import from_mapping, load_toml
 from handover.drive import drive
-from handover.episode import build_loop, load_controller_config
+from handover.episode import (
+    build_loop,
+    interrupted_line,
+    load_controller_config,
+    mark_interrupted,
+)
 from handover.episode_files import finish_outputs, make_out_dir, open_recorder
 from handover.episode_tracker import EpisodeTracker
 from handover.errors import ConfigError, UserError
 from handover.loop import HandoverLoop, rotation_from_rpy
 from handover.progress import Progress
+from handover.signals import deferred, raise_if_interrupted, stop_reason
 from handover.world.scenario import Scenario, load_scenario
 from robot.errors import BackendError, RobotStopped
 from robot.model import ROBOTIQ_2F85, UR5eModel
@@ -204,38 +210,60 @@ def _run_connected(
     out_dir = make_out_dir(args.out, f"ur-{scenario.name}")  # only once connected
     lost: str | None = None
     stopped: RobotStopped | None = None
-    with connected as backend:
-        try:
-            q0 = np.asarray(backend.read().q_rad)
-        except BackendError as exc:  # before anything moved: the robot is not ready
-            raise UserError(f"the UR5e at {ur.robot_ip} is not ready: {exc}") from exc
-        home = tuple(float(v) for v in model.flange_pose(q0).translation)
-        loop = build_loop(
-            backend,
-            model,
-            config,
-            scenario.handover.position_m,
-            rotation_from_rpy(scenario.handover.orientation_rpy),
-            home_position_m=(home[0], home[1], home[2]),
+    # A stop signal is only recorded from here on: the drive loop hands it to the
+    # controller's safe stop, and the log and summary are completed (handover.signals).
+    with deferred():
+        with connected as backend:
+            try:
+                q0 = np.asarray(backend.read().q_rad)
+            except BackendError as exc:  # before anything moved: the robot is not ready
+                raise UserError(f"the UR5e at {ur.robot_ip} is not ready: {exc}") from exc
+            home = tuple(float(v) for v in model.flange_pose(q0).translation)
+            loop = build_loop(
+                backend,
+                model,
+                config,
+                scenario.handover.position_m,
+                rotation_from_rpy(scenario.handover.orientation_rpy),
+                home_position_m=(home[0], home[1], home[2]),
+            )
+            tracker = EpisodeTracker()
+            # Spawned, not forked: a forked writer would inherit the RTDE sockets and threads.
+            recorder = open_recorder(out_dir, start_method="spawn")
+            progress = Progress(None if args.json else sys.stderr, f"ur {args.robot_ip}")
+            wall_start = time.perf_counter()
+            try:
+                drive(loop, clock, scenario.time_limit_s, tracker, None, recorder, progress)
+            except RobotStopped as exc:  # the arm's controller stopped it: the arm holds
+                stopped = exc
+                end_on_robot_stop(loop, exc, tracker, recorder)
+            except BackendError as exc:  # connection lost: the gripper is not commanded again
+                lost = str(exc)
+            finally:
+                recorder.close()
+                progress.close()
+            wall_s = time.perf_counter() - wall_start
+        return _finish(
+            args, scenario.name, emulated, out_dir, loop, tracker, clock, stopped, lost, wall_s
         )
-        tracker = EpisodeTracker()
-        # Spawned, not forked: a forked writer would inherit the RTDE sockets and threads.
-        recorder = open_recorder(out_dir, start_method="spawn")
-        progress = Progress(None if args.json else sys.stderr, f"ur {args.robot_ip}")
-        wall_start = time.perf_counter()
-        try:
-            drive(loop, clock, scenario.time_limit_s, tracker, None, recorder, progress)
-        except RobotStopped as exc:  # the arm's controller stopped it: the arm holds
-            stopped = exc
-            end_on_robot_stop(loop, exc, tracker, recorder)
-        except BackendError as exc:  # connection lost: the gripper is not commanded again
-            lost = str(exc)
-        finally:
-            recorder.close()
-            progress.close()
-        wall_s = time.perf_counter() - wall_start
-    summary: dict[str, object] = {
-        "scenario": scenario.name,
+
+
+def _finish(
+    args: argparse.Namespace,
+    scenario_name: str,
+    emulated: str | None,
+    out_dir: Path,
+    loop: HandoverLoop,
+    tracker: EpisodeTracker,
+    clock: _StreamPaced | _BackendPaced,
+    stopped: RobotStopped | None,
+    lost: str | None,
+    wall_s: float,
+) -> int:
+    """Write the summary (and timeline), print it; the exit code. A stop signal that came
+    during the episode marks it interrupted and ends the command once the files are written."""
+    summary: dict[str, Any] = {
+        "scenario": scenario_name,
         "backend": "ur",
         "robot_ip": args.robot_ip,
         "emulator_scenario": emulated,
@@ -248,9 +276,14 @@ def _run_connected(
         summary["fault_reason"] = f"backend: {lost}"
     summary["clock"] = clock.stats().as_dict()
     summary["out_dir"] = str(out_dir)
+    signal_name = stop_reason()
+    if signal_name is not None and (tracker.t_stop_request is not None or not tracker.final_state):
+        mark_interrupted(summary, signal_name, tracker.t_stop_request)
     finish_outputs(Path(out_dir), summary)
+    if signal_name is not None:
+        raise_if_interrupted(interrupted_line(summary, Path(out_dir)))
     if args.json:
-        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+        sys.stdout.write(json_text(summary, indent=2))
     else:
         stats = clock.stats().as_dict()
         slack = stats.get("slack_median_s")

@@ -363,8 +363,10 @@ def read_recording(path: str | Path, subject_id: int = -1) -> Recording:
     try:
         with p.open(encoding="utf-8-sig") as stream:
             first = next((line for line in stream if line.strip()), "")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RecordingError(str(p), f"cannot read: {exc}") from exc
+    except OSError as exc:
+        raise RecordingError(str(p), f"cannot read: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError:  # the whole file's first bad byte, as every text reader says
+        first = ""
     if is_rtde_header(first.replace(",", " ").replace(";", " ").split()):
         return read_rtde_log(p, subject_id)
     return read_csv(p, subject_id)

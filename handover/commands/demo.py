@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from handover.commands.checks import json_text, seed
+from handover.signals import Interrupted
 
 NAME = "demo"
 HELP = "run a simulated handover episode (default: the cooperative scenario)"
@@ -104,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.flush()
         try:
             viewer.wait()
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, Interrupted):  # Ctrl-C or SIGTERM ends the playback
             pass
         return code
     finally:

@@ -15,6 +15,7 @@ This module parses and checks the arguments and prints the result; the run itsel
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -96,6 +97,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+#: The most sampled people per candidate (32 candidates: 3.2 million episodes).
+MAX_EPISODES = 100_000
+
+
+def max_local_workers() -> int:
+    """The most worker processes ``--workers`` may ask for without Ray: 4 per core."""
+    return 4 * (os.cpu_count() or 1)
+
+
 def run(args: argparse.Namespace) -> int:
     from handover.errors import UserError
 
@@ -103,12 +113,18 @@ def run(args: argparse.Namespace) -> int:
         from handover.tune.ray_backend import require_ray
 
         require_ray()  # fail in one line before any work
-    if args.episodes < 1:
-        raise UserError(f"--episodes must be >= 1 (got {args.episodes})")
+    if not 1 <= args.episodes <= MAX_EPISODES:
+        raise UserError(f"--episodes must be 1..{MAX_EPISODES} (got {args.episodes})")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0 (got {args.seed})")
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers must be >= 1 (got {args.workers})")
+    most = max_local_workers()
+    if args.ray is None and args.workers is not None and args.workers > most:
+        raise UserError(
+            f"--workers {args.workers}: at most {most} on this machine (4 per core: each worker "
+            "holds its own simulator and models)"
+        )
     if args.holdout_seed is not None and args.holdout_seed < 0:
         raise UserError(f"--holdout-seed must be >= 0 (got {args.holdout_seed})")
     if args.holdout_seed == args.seed:

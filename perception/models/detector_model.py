@@ -200,8 +200,8 @@ class DetectorModel:
             payload = read_state_file(p)
         except UnsupportedStateFile as exc:  # never handed to torch: its tensors go unchecked
             raise ModelFileError(
-                f"{p}: not a detector model file (it holds {exc}; a detector model file holds "
-                "float32 weights in torch.save's zip format)"
+                f"{p}: not a detector model file ({exc}: only float32 weights in torch.save's "
+                "zip format are read)"
             ) from exc
         except Exception as exc:  # zip, pickle and buffer errors of a damaged file
             raise ModelFileError(f"{p}: not a readable model file ({exc})") from exc

@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from mcap.reader import make_reader
@@ -236,3 +237,43 @@ def test_a_signal_after_the_episode_ended_keeps_its_outcome_and_still_ends_the_c
     summary = json.loads((out / "summary.json").read_text())
     assert summary["outcome"] == "released" and summary["final_state"] == "done"
     assert read_episode(out / "episode.mcap").summary["outcome"] == "released"
+
+
+def test_a_sigterm_on_the_real_backend_is_the_safe_stop_with_the_object_held(
+    ur_emulator: Any, tmp_path: Path
+) -> None:
+    """``demo --backend ur`` (ur-rtde against the UR controller emulator): a SIGTERM to the
+    group takes the chart's safe stop, completes the log and summary, and the gripper is
+    never commanded open (the emulator's ground truth)."""
+    from handover.emulator.truth_log import episodes
+
+    scenario = tmp_path / "long_grab.toml"
+    scenario.write_text(LONG_GRAB)
+    emulator = ur_emulator(scenario=str(scenario))
+    out = tmp_path / "run"
+    argv = ["demo", "--backend", "ur", "--robot-ip", emulator.config.host]
+    proc = subprocess.Popen(
+        _handover(*argv, "--scenario", str(scenario), "--out", str(out)),
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+        env=_env(),
+        start_new_session=True,
+    )
+    assert proc.stderr is not None
+    for line in proc.stderr:
+        if "-> present" in line:
+            break
+    os.killpg(proc.pid, signal.SIGTERM)
+    rest = proc.stderr.read()
+    assert proc.wait(timeout=120) == 143, rest
+    assert _group_gone(proc.pid)
+    assert rest.strip().splitlines()[-1].startswith("handover demo: stopped by SIGTERM at t = ")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == "interrupted" and summary["final_state"] == "stopped"
+    assert summary["stop_reason"] == "SIGTERM" and summary["outcome_at_stop"] == "kept"
+    assert read_episode(out / "episode.mcap").end is None
+    emulator.close()  # the truth log is complete once the emulator stopped
+    [truth] = episodes(emulator.config.out_dir / "truth.jsonl")
+    commands = [bool(e["closed"]) for e in truth.events if e["event"] == "gripper_command"]
+    assert commands == [True]  # closed once to grasp, never opened

@@ -267,6 +267,31 @@ ROWS: list[Row] = [
         lambda t: ["classify", "--input", _mkdir(t / "x")],
         r"--input .*: is a folder",
     ),
+    (
+        "classify-input-latin1",
+        lambda t: ["classify", "--input", _file(t, "l.csv", b"t,fx,fy,fz\n0,0,0,0\xe9\n")],
+        r"l.csv: not a UTF-8 text file \(byte offset 18\)",
+    ),
+    (
+        "replay-folder",
+        lambda t: ["replay", _mkdir(t / "log.mcap")],
+        r"log.mcap: is a folder, expected an episode log",
+    ),
+    (
+        "replay-not-mcap",
+        lambda t: ["replay", _file(t, "e.mcap", b"t,fx,fy,fz\n")],
+        r"e.mcap: not a readable episode MCAP \(no MCAP magic at its start\)",
+    ),
+    (
+        "tune-episodes-zero",
+        lambda t: ["tune", "--episodes", "0"],
+        r"--episodes must be 1\.\.100000 \(got 0\)",
+    ),
+    (
+        "tune-workers-many",
+        lambda t: ["tune", "--workers", "100000"],
+        r"--workers 100000: at most \d+ on this machine",
+    ),
     # -- CSV rows
     (
         "csv-1e308",

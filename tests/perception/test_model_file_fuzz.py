@@ -94,7 +94,7 @@ def _bomb_zip() -> bytes:
                 {"w": TensorSpec("0", (4, 4), (4, -1), 3, storage_class="HalfStorage")},
                 {"0": np.zeros(16, dtype=np.float16)},
             ),
-            "holds torch.HalfStorage",
+            r"\(torch.HalfStorage: only float32",
         ),
         (
             archive_bytes(pickle_bytes({"a": 1}, {}).replace(b"}", b"(d", 1), {}),

@@ -11,6 +11,11 @@ disturbances (short spikes and freezes, small bias steps) and their drops (must 
 faults between the two; logs unreadable afterwards (must be 0); the machine's load.
 
     .venv/bin/python benchmarks/bench_fault_soak.py [--episodes 2000] [--seed 13] [--workers 2]
+        [--stop-after S]
+
+``--stop-after S`` ends each episode S seconds (episode time) after its fault was injected
+(every rule acts within a few cycles, a drop within a fraction of a second): a shorter soak
+of the same faults. Without it every episode runs to its end.
 
 SIGINT or SIGTERM stops it early: the episodes under way finish, and the report covers the
 episodes done.
@@ -39,11 +44,12 @@ from handover.world.fault_injection import soak_episode
 
 _POPULATION: Population | None = None
 _ROOT: Path | None = None
+_STOP_AFTER_S: float | None = None
 
 
-def _init(root: Path) -> None:
-    global _POPULATION, _ROOT
-    _POPULATION, _ROOT = load_population(None), root
+def _init(root: Path, stop_after_s: float | None = None) -> None:
+    global _POPULATION, _ROOT, _STOP_AFTER_S
+    _POPULATION, _ROOT, _STOP_AFTER_S = load_population(None), root, stop_after_s
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; episodes run out
 
 
@@ -52,7 +58,7 @@ def run_one(task: tuple[int, int]) -> dict[str, Any]:
     index, seed = task
     assert _POPULATION is not None and _ROOT is not None
     out = _ROOT / f"{index:05d}"
-    fault, verdict, summary = soak_episode(_POPULATION, index, seed, out)
+    fault, verdict, summary = soak_episode(_POPULATION, index, seed, out, _STOP_AFTER_S)
     problem = None
     try:
         log = read_episode(out / "episode.mcap")
@@ -76,6 +82,9 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=2000)
     parser.add_argument("--seed", type=int, default=13, help="the takers' seed")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--stop-after", type=float, default=None, metavar="S", help="end S s after the fault"
+    )
     args = parser.parse_args()
     load_before = os.getloadavg()
     commit = subprocess.run(
@@ -89,7 +98,7 @@ def main() -> None:
     stopped = False
     # SIGINT or SIGTERM ends the soak early with the report of the episodes done.
     signal.signal(signal.SIGTERM, signal.default_int_handler)
-    pool = ProcessPoolExecutor(args.workers, context, _init, (root,))
+    pool = ProcessPoolExecutor(args.workers, context, _init, (root, args.stop_after))
     try:  # an executor's workers may start processes of their own (each log's writer)
         futures = [pool.submit(run_one, task) for task in tasks]
         for future in as_completed(futures):
@@ -136,10 +145,14 @@ def _report(
         by_class["must detect" if d else "tolerated" if d is False else "between"].append(r)
     per_kind = collections.Counter(r["fault"].kind for r in injected)
     per_state = collections.Counter(str(r["fault"].state) for r in injected)
+    length = "whole episodes"
+    if args.stop_after is not None:
+        length = f"each ended {args.stop_after:g} s after its fault"
     print(
         f"\nfault soak: {len(rows)} episodes of takers seed {args.seed}"
         f"{f' (stopped early, of {args.episodes})' if stopped else ''} "
         f"({time.strftime('%Y-%m-%d')}, commit {commit}), {args.workers} workers, "
+        f"{length}, "
         f"{wall_s / 60:.1f} min; load average {load_before[0]:.1f} before, "
         f"{load_after[0]:.1f} after (1 min), {load_after[2]:.1f} (15 min)"
     )

@@ -19,7 +19,6 @@ spawned from it, and nothing reads the wall clock except the compute-time measur
 from __future__ import annotations
 
 import dataclasses
-import json
 import sys
 import time
 from dataclasses import dataclass, field
@@ -32,6 +31,7 @@ import pinocchio as pin
 from behaviors.config import ControllerConfig, check_upper_bounds
 from behaviors.controller import HandoverController
 from handover.clock import LoopClock, SimClock
+from handover.commands.checks import json_text
 from handover.config import SIM_CONFIGS, load_dataclass
 from handover.drive import CycleObserver, World, drive
 from handover.episode_files import finish_outputs, make_out_dir, open_recorder
@@ -169,7 +169,7 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
             ):
                 mark_interrupted(summary, signal_name, tracker.t_stop_request)
             if recorder is not None:
-                recorder.write_metadata({"summary": json.dumps(summary)})
+                recorder.write_metadata({"summary": json_text(summary).rstrip()})
         finally:
             if recorder is not None:
                 recorder.close()

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any
+
+from handover.commands.checks import json_text
 
 
 def make_out_dir(out_dir: Path | None, name: str) -> Path:
@@ -35,7 +36,7 @@ def open_recorder(out_dir: Path | None, start_method: str | None = None) -> Any:
 
 def finish_outputs(out_dir: Path, summary: dict[str, Any], plot: bool = True) -> None:
     """Write ``summary.json`` and (``plot``) the timeline PNG beside the episode's MCAP."""
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out_dir / "summary.json").write_text(json_text(summary, indent=2))
     if not plot:
         return
     from handover.record.reader import read_episode

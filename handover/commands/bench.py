@@ -12,13 +12,14 @@ scenario, and with ``--json`` one object (docs/realtime.md#handover-bench explai
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+from handover.commands.checks import json_text
 
 NAME = "bench"
 HELP = "time the control cycle over the shipped scenarios (CPU per cycle, stage, library call)"
@@ -98,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         name: _scenario_row(runs, args.realtime) for name, runs in by_scenario.items()
     }
     if args.json:
-        sys.stdout.write(json.dumps(figures, indent=2) + "\n")
+        sys.stdout.write(json_text(figures, indent=2))
     else:
         _print_table(figures, args.realtime)
     return 0 if figures["passed"] == figures["runs"] else 1

@@ -6,8 +6,9 @@ Exit codes: 0 no problem found, 1 problems found (listed), 2 a usage or connecti
 from __future__ import annotations
 
 import argparse
-import json
 import sys
+
+from handover.commands.checks import json_text
 
 NAME = "check-robot"
 HELP = (
@@ -71,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     except BackendError as exc:
         raise UserError(f"cannot check the UR5e at {args.robot_ip}: {exc}") from exc
     if args.json:
-        sys.stdout.write(json.dumps(report, indent=2) + "\n")
+        sys.stdout.write(json_text(report, indent=2))
     else:
         sys.stdout.write(_text(report))
     return 0 if report["ok"] else 1

@@ -115,9 +115,9 @@ class _Clock:
 
 
 class StateFaultInjector:
-    """Injects ``fault`` once (see the module docstring); ``injected_s`` is when [s] (None
-    if the episode never gave it the chance: the state never entered, or the chart final
-    first), ``active_until_s`` when it stopped acting."""
+    """Injects ``fault`` once (see the module docstring); ``injected_s`` is the time [s] of
+    the first cycle it acts on (None if the episode never gave it the chance: the state never
+    entered, or the chart final first), ``active_until_s`` when it stopped acting."""
 
     def __init__(self, fault: InjectedFault) -> None:
         self.fault = fault
@@ -153,8 +153,10 @@ class StateFaultInjector:
             return
         if t < self._entered_s + fault.delay_s - 1e-9:
             return
-        self.injected_s = t
-        self.active_until_s = t + max(fault.duration_s, self._sim.period_s)
+        # Injected after this cycle: the next cycle's reading (or clock, or stage) is the
+        # first the fault reaches; what this cycle decided was decided without it.
+        self.injected_s = t + self._sim.period_s
+        self.active_until_s = self.injected_s + max(fault.duration_s, self._sim.period_s)
         if fault.kind in SENSOR_KINDS:
             self._sim.inject_sensor_fault(fault.kind, fault.duration_s, fault.magnitude)
         elif fault.kind == "overrun":

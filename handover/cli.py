@@ -66,22 +66,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "_run", None):
-        parser.print_help(sys.stderr)
-        return 2
+    name = "handover"  # "handover <command>" once the arguments are parsed
     try:
-        with handled():
+        with handled():  # from the start: a signal while the commands load is one line too
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            if not getattr(args, "_run", None):
+                parser.print_help(sys.stderr)
+                return 2
+            name = f"handover {args.command}"
             return int(args._run(args))
     except USER_ERRORS as exc:
-        sys.stderr.write(f"handover {args.command}: error: {exc}\n")
+        sys.stderr.write(f"{name}: error: {exc}\n")
         return 2
     except Interrupted as exc:
-        sys.stderr.write(f"handover {args.command}: {exc.message}\n")
+        sys.stderr.write(f"{name}: {exc.message}\n")
         return exc.exit_code
     except KeyboardInterrupt:
-        sys.stderr.write(f"handover {args.command}: interrupted\n")
+        sys.stderr.write(f"{name}: interrupted\n")
         return 130
 
 

@@ -277,3 +277,19 @@ def test_a_sigterm_on_the_real_backend_is_the_safe_stop_with_the_object_held(
     [truth] = episodes(emulator.config.out_dir / "truth.jsonl")
     commands = [bool(e["closed"]) for e in truth.events if e["event"] == "gripper_command"]
     assert commands == [True]  # closed once to grasp, never opened
+
+
+def test_a_signal_while_the_commands_load_is_one_line_and_128_plus_n(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import handover.cli as cli
+
+    real = cli.build_parser
+
+    def loading_when_signalled() -> object:
+        os.kill(os.getpid(), signal.SIGINT)  # as Ctrl-C while the command modules import
+        return real()
+
+    monkeypatch.setattr(cli, "build_parser", loading_when_signalled)
+    assert cli.main(["demo"]) == 130
+    assert capsys.readouterr().err == "handover: stopped by SIGINT\n"

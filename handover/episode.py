@@ -19,33 +19,37 @@ spawned from it, and nothing reads the wall clock except the compute-time measur
 from __future__ import annotations
 
 import dataclasses
-import json
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Protocol, TextIO
 
 import numpy as np
 import pinocchio as pin
 
-from behaviors.config import ControllerConfig
+from behaviors.config import ControllerConfig, check_upper_bounds
 from behaviors.controller import HandoverController
-from handover.clock import SimClock
+from handover.clock import LoopClock, SimClock
+from handover.commands.checks import json_text
 from handover.config import SIM_CONFIGS, load_dataclass
-from handover.drive import CycleObserver, drive
+from handover.drive import CycleObserver, World, drive
 from handover.episode_files import finish_outputs, make_out_dir, open_recorder
 from handover.episode_tracker import EpisodeTracker
+from handover.errors import ConfigError
 from handover.loop import Compensator, CycleProbe, HandoverLoop, rotation_from_rpy
 from handover.progress import Progress
+from handover.signals import deferred, raise_if_interrupted, stop_reason
 from handover.world.outcome import judge_state_path
 from handover.world.scenario import Scenario
 from handover.world.sim_world import build_sim_world
 from perception.detector import GestureDetector
+from perception.errors import ParameterError
 from robot.backend import Backend
 from robot.compensation import CompensationSettings
 from robot.ik import solve_ik
 from robot.model import ROBOTIQ_2F85, InertialParams, UR5eModel
+from robot.sim.backend import SimUR5e
 from robot.trajectory import MotionLimits
 
 #: Where the object is picked and the arm retreats to: flange position, base frame [m].
@@ -77,6 +81,20 @@ class EpisodeOptions:
     #: Times the loop's stages (``handover bench``); None: the loop measures its total only.
     probe: CycleProbe | None = field(default=None, repr=False, compare=False)
 
+    #: Draw timeline.png (with ``write``); the fault soak writes only the log and summary.
+    plot: bool = True
+    #: The fault soak's hook (benchmarks and tests only): wraps the world and the clock to
+    #: inject a fault at a chart state (handover.world.fault_injection.StateFaultInjector).
+    injector: FaultInjector | None = field(default=None, repr=False, compare=False)
+
+
+class FaultInjector(Protocol):
+    """What ``EpisodeOptions.injector`` is: it returns the world and clock to run with."""
+
+    def attach(
+        self, sim: SimUR5e, loop: HandoverLoop, world: World, clock: LoopClock
+    ) -> tuple[World, LoopClock]: ...
+
 
 def home_configuration(model: UR5eModel, rotation_base: np.ndarray) -> np.ndarray:
     """The joint configuration [rad] that puts the flange at :data:`HOME_POSITION_M` with the
@@ -85,8 +103,15 @@ def home_configuration(model: UR5eModel, rotation_base: np.ndarray) -> np.ndarra
 
 
 def load_controller_config(path: Path | None) -> ControllerConfig:
-    """The controller configuration from ``path`` or the shipped ``controller.toml``."""
-    return load_dataclass(ControllerConfig, path or SIM_CONFIGS / "controller.toml")
+    """The controller configuration from ``path`` or the shipped ``controller.toml``, its
+    numbers within their physical bounds (``behaviors.config.check_upper_bounds``)."""
+    source = path or SIM_CONFIGS / "controller.toml"
+    config = load_dataclass(ControllerConfig, source)
+    try:
+        check_upper_bounds(config)
+    except ParameterError as exc:
+        raise ConfigError(str(source), exc.field, f"{exc.reason} (got {exc.value!r})") from None
+    return config
 
 
 def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> dict[str, Any]:
@@ -95,56 +120,100 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
     config = options.controller or load_controller_config(options.config_path)
     model = UR5eModel(tool=ROBOTIQ_2F85)
     rotation = rotation_from_rpy(scenario.handover.orientation_rpy)
-    world = build_sim_world(scenario, model, home_configuration(model, rotation))
-    sim = world.sim
+    sim_world = build_sim_world(scenario, model, home_configuration(model, rotation))
+    sim = sim_world.sim
     loop = build_loop(
         sim, model, config, scenario.handover.position_m, rotation, probe=options.probe
     )
     out_dir = make_out_dir(options.out_dir, scenario.name) if options.write else None
-    recorder = open_recorder(out_dir)
     progress = Progress(options.stream if options.progress else None, scenario.name)
-    clock = SimClock(sim.period_s, realtime=options.realtime)
+    world: World = sim_world
+    clock: LoopClock = SimClock(sim.period_s, realtime=options.realtime)
+    if options.injector is not None:  # the fault soak's hook
+        world, clock = options.injector.attach(sim, loop, world, clock)
     tracker = EpisodeTracker()
-    wall_start = time.perf_counter()
-    try:
-        drive(
-            loop,
-            clock,
-            scenario.time_limit_s,
-            tracker,
-            world,
-            recorder,
-            progress,
-            options.observer,
-            options.viewer,
-        )
-        wall_s = time.perf_counter() - wall_start
-        summary = tracker.summary(loop, sim.steps * sim.period_s, wall_s)
-        summary = {"scenario": scenario.name, "seed": scenario.seed, **summary}
-        summary["expected"] = scenario.expect
-        summary["path_difference"] = judge_state_path(
-            scenario.expect_states, scenario.forbid_states, summary["states"]
-        )
-        summary["passed"] = (
-            summary["outcome"] == scenario.expect and summary["path_difference"] is None
-        )
-        t_presented = world.phase_start.get("present")
-        summary["t_presented"] = None if t_presented is None else round(t_presented, 4)
-        summary["faults_injected"] = world.faults.injected
-        if options.realtime:  # paced by the wall clock: its overruns and slack
-            summary["clock"] = clock.stats().as_dict()
-        summary["out_dir"] = str(out_dir) if out_dir is not None else None
-        if recorder is not None:
-            recorder.write_metadata(
-                {"summary": json.dumps(summary), "setup": episode_metadata(scenario, config)}
+    # A stop signal during the episode is a safe stop, then a complete log and summary
+    # (handover.signals): it is only recorded until the files are written.
+    with deferred():
+        recorder = open_recorder(out_dir)
+        wall_start = time.perf_counter()
+        try:
+            if recorder is not None:  # first, so that a log cut short still replays
+                recorder.write_metadata({"setup": episode_metadata(scenario, config)})
+            drive(
+                loop,
+                clock,
+                scenario.time_limit_s,
+                tracker,
+                world,
+                recorder,
+                progress,
+                options.observer,
+                options.viewer,
             )
-    finally:
-        if recorder is not None:
-            recorder.close()
-        progress.close()
-    if out_dir is not None:
-        finish_outputs(out_dir, summary)
+            wall_s = time.perf_counter() - wall_start
+            summary = tracker.summary(loop, sim.steps * sim.period_s, wall_s)
+            summary = {"scenario": scenario.name, "seed": scenario.seed, **summary}
+            summary["expected"] = scenario.expect
+            summary["path_difference"] = judge_state_path(
+                scenario.expect_states, scenario.forbid_states, summary["states"]
+            )
+            summary["passed"] = (
+                summary["outcome"] == scenario.expect and summary["path_difference"] is None
+            )
+            t_presented = sim_world.phase_start.get("present")
+            summary["t_presented"] = None if t_presented is None else round(t_presented, 4)
+            summary["faults_injected"] = sim_world.faults.injected
+            if options.realtime:  # paced by the wall clock: its overruns and slack
+                summary["clock"] = clock.stats().as_dict()
+            summary["out_dir"] = str(out_dir) if out_dir is not None else None
+            signal_name = stop_reason()
+            # Interrupted: the stop was taken, or came before the controller started; a
+            # signal after the chart's own end leaves the episode's outcome as it is.
+            if signal_name is not None and (
+                tracker.t_stop_request is not None or not tracker.final_state
+            ):
+                mark_interrupted(summary, signal_name, tracker.t_stop_request)
+            if recorder is not None:
+                recorder.write_metadata({"summary": json_text(summary).rstrip()})
+        finally:
+            if recorder is not None:
+                recorder.close()
+            progress.close()
+        if out_dir is not None:
+            finish_outputs(out_dir, summary, plot=options.plot)
+    # A signal while the files were written was only recorded: the command ends now.
+    if stop_reason() is not None:
+        raise_if_interrupted(interrupted_line(summary, out_dir))
     return summary
+
+
+def mark_interrupted(summary: dict[str, Any], signal_name: str, t_s: float | None) -> None:
+    """Mark ``summary`` as ended by a stop signal: ``outcome`` "interrupted" (a summary value
+    only, never a scenario's ``expect``), the chart's own outcome kept as ``outcome_at_stop``,
+    the signal's name and the episode time [s] of the cycle that took the stop request."""
+    summary["outcome_at_stop"] = summary["outcome"]
+    summary["outcome"] = "interrupted"
+    summary["passed"] = False
+    summary["interrupted_by"] = signal_name
+    summary["t_interrupted"] = t_s
+
+
+def interrupted_line(summary: dict[str, Any], out_dir: Path | None) -> str:
+    """The one line a stop signal leaves on stderr: what happened and where the files are
+    (also for a signal that came after the episode's own end, while its files were written)."""
+    where = (
+        f"log {out_dir / 'episode.mcap'}, summary {out_dir / 'summary.json'}"
+        if out_dir is not None
+        else "no files written"
+    )
+    if summary.get("outcome") != "interrupted":
+        signal_name = stop_reason()
+        return f"stopped by {signal_name} after the episode ended ({summary['outcome']}); {where}"
+    t_s = summary.get("t_interrupted")
+    when = f"at t = {t_s:.3f} s" if isinstance(t_s, float) else "before the controller started"
+    state = summary.get("final_state") or "not started"
+    return f"stopped by {summary.get('interrupted_by')} {when}: chart {state}; {where}"
 
 
 def episode_metadata(scenario: Scenario, config: ControllerConfig) -> dict[str, Any]:

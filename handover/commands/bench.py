@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+from handover.commands.checks import json_text
 
 NAME = "bench"
 HELP = "time the control cycle over the shipped scenarios (CPU per cycle, stage, library call)"
@@ -101,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     if args.view:
         figures["with_view"] = runs[True].figures(bench_figures, bare, args.realtime)
     if args.json:
-        sys.stdout.write(json.dumps(figures, indent=2) + "\n")
+        sys.stdout.write(json_text(figures, indent=2))
     else:
         _print_table(figures, args.realtime)
         if args.view:

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 from typing import Any
+
+from handover.commands.checks import json_text, seed
+from handover.signals import Interrupted
 
 NAME = "demo"
 HELP = "run a simulated handover episode (default: the cooperative scenario)"
@@ -20,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME|FILE",
         help="a shipped scenario name (sim_configs/scenarios/NAME.toml) or a scenario file",
     )
-    parser.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    parser.add_argument("--seed", type=seed, default=None, help="override the scenario's seed")
     parser.add_argument(
         "--config",
         type=Path,
@@ -68,6 +70,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from handover.commands.checks import out_folder
     from handover.episode import EpisodeOptions, run_episode
     from handover.errors import UserError
     from handover.world.scenario import load_scenario, with_seed
@@ -83,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
     if args.robot_ip or args.ur_config:
         raise UserError("--robot-ip and --ur-config are only used with --backend ur")
     scenario = with_seed(load_scenario(args.scenario), args.seed)
+    out_folder(args.out)  # before the episode: nothing runs that cannot write its log
     options = EpisodeOptions(
         config_path=args.config,
         out_dir=args.out,
@@ -101,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.flush()
         try:
             viewer.wait()
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, Interrupted):  # Ctrl-C or SIGTERM ends the playback
             pass
         return code
     finally:
@@ -126,7 +130,7 @@ def _start_viewer(args: argparse.Namespace, scenario: Any) -> Any:
 def _report(args: argparse.Namespace, summary: dict[str, Any]) -> int:
     """Print the summary (JSON on stdout, or the verdict line); the exit code."""
     if args.json:
-        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+        sys.stdout.write(json_text(summary, indent=2))
         sys.stdout.flush()
     else:
         verdict = "PASS" if summary["passed"] else "FAIL"

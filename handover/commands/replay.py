@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
+
+from handover.commands.checks import json_text
 
 NAME = "replay"
 HELP = "re-run the detector, state chart and release gate on a recorded episode.mcap"
@@ -33,17 +34,23 @@ def run(args: argparse.Namespace) -> int:
     from handover.replay import replay_episode
 
     summary = replay_episode(args.log, args.config, args.source)
+    if summary["log_end"] is not None:
+        sys.stderr.write(f"handover replay: note: {args.log}: {summary['log_end']}\n")
     if args.json:
-        sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+        sys.stdout.write(json_text(summary, indent=2))
         return 0
     rec = summary["recorded"]
     for s in summary["states"]:
         sys.stdout.write(f"{s['t']:8.3f} s  {s['state']}\n")
     latency = summary["release_latency_s"]
     lat = f", release latency {latency * 1e3:.0f} ms" if isinstance(latency, float) else ""
+    recorded = (
+        f"outcome {rec.get('outcome')}, release at {rec.get('t_release_cmd')} s"
+        if rec.get("outcome") is not None
+        else "no summary (the log was cut short)"
+    )
     sys.stdout.write(
         f"replayed ({summary['source']}): outcome {summary['outcome']}{lat}; recorded: "
-        f"outcome {rec.get('outcome')}, release at {rec.get('t_release_cmd')} s; "
-        f"{'same' if summary['same_decisions'] else 'different'} decisions\n"
+        f"{recorded}; {'same' if summary['same_decisions'] else 'different'} decisions\n"
     )
     return 0

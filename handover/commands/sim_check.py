@@ -21,13 +21,13 @@ configuration's error model (:func:`residual_bands`).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from handover.commands.checks import json_text, seed
 from perception.gestures import Gesture
 
 if TYPE_CHECKING:
@@ -71,7 +71,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seconds", type=_seconds, default=2.0, metavar="S", help="time at rest [s] (default 2)"
     )
-    parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed")
+    parser.add_argument("--seed", type=seed, default=0, metavar="S", help="random seed")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument(
         "--robot-config", type=Path, default=None, metavar="FILE", help="robot.toml to use"
@@ -405,7 +405,7 @@ def run(args: argparse.Namespace) -> int:
         },
     }
     if args.json:
-        sys.stdout.write(json.dumps(result) + "\n")
+        sys.stdout.write(json_text(result))
     else:
         sys.stdout.write(_report(result, mean, len(readings)))
     return 0

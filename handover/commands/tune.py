@@ -15,10 +15,12 @@ This module parses and checks the arguments and prints the result; the run itsel
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+from handover.commands.checks import json_text, seed
 
 if TYPE_CHECKING:
     from handover.tune.run import TuningResult
@@ -46,7 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--workers", type=int, default=None, metavar="K", help="worker processes (all cores)"
     )
     parser.add_argument(
-        "--seed", type=int, default=0, metavar="S", help="sampling seed (default %(default)s)"
+        "--seed", type=seed, default=0, metavar="S", help="sampling seed (default %(default)s)"
     )
     parser.add_argument(
         "--config",
@@ -95,6 +97,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+#: The most sampled people per candidate (32 candidates: 3.2 million episodes).
+MAX_EPISODES = 100_000
+
+
+def max_local_workers() -> int:
+    """The most worker processes ``--workers`` may ask for without Ray: 4 per core."""
+    return 4 * (os.cpu_count() or 1)
+
+
 def run(args: argparse.Namespace) -> int:
     from handover.errors import UserError
 
@@ -102,12 +113,18 @@ def run(args: argparse.Namespace) -> int:
         from handover.tune.ray_backend import require_ray
 
         require_ray()  # fail in one line before any work
-    if args.episodes < 1:
-        raise UserError(f"--episodes must be >= 1 (got {args.episodes})")
+    if not 1 <= args.episodes <= MAX_EPISODES:
+        raise UserError(f"--episodes must be 1..{MAX_EPISODES} (got {args.episodes})")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0 (got {args.seed})")
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers must be >= 1 (got {args.workers})")
+    most = max_local_workers()
+    if args.ray is None and args.workers is not None and args.workers > most:
+        raise UserError(
+            f"--workers {args.workers}: at most {most} on this machine (4 per core: each worker "
+            "holds its own simulator and models)"
+        )
     if args.holdout_seed is not None and args.holdout_seed < 0:
         raise UserError(f"--holdout-seed must be >= 0 (got {args.holdout_seed})")
     if args.holdout_seed == args.seed:
@@ -116,9 +133,11 @@ def run(args: argparse.Namespace) -> int:
             "would only repeat the sweep"
         )
 
+    from handover.commands.checks import out_folder
     from handover.tune.run import TuningRequest, run_tuning
 
     out_dir: Path = args.out or Path("runs") / f"tune-{args.seed}"
+    out_folder(out_dir)
     request = TuningRequest(
         out_dir=out_dir,
         episodes=args.episodes,
@@ -133,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
     )
     result = run_tuning(request)
     if args.json:
-        sys.stdout.write(json.dumps(result.as_json()) + "\n")
+        sys.stdout.write(json_text(result.as_json()))
     else:
         _print_summary(result)
     return 0

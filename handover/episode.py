@@ -86,12 +86,15 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
 
     model = UR5eModel(tool=ROBOTIQ_2F85)
     rotation = rotation_from_rpy(scenario.handover.orientation_rpy)
-    q_home = solve_ik(model, pin.SE3(rotation, np.array(HOME_POSITION_M)), HOME_SEED_RAD)
+    home = pick_position(scenario)
+    q_home = solve_ik(model, pin.SE3(rotation, np.array(home)), HOME_SEED_RAD)
     sim = SimUR5e(params, payload_truth(scenario), sim_rng, q_home)
     away = away_from_robot(scenario.handover.position_m, "handover.position_m")
     person = SimulatedPerson(scenario.taker, person_rng, scenario.payload.mass_kg, away)
     world = SimWorld(sim, model, person, FaultSchedule(scenario.faults))
-    loop = build_loop(sim, model, config, scenario.handover.position_m, rotation)
+    loop = build_loop(
+        sim, model, config, scenario.handover.position_m, rotation, home_position_m=home
+    )
     out_dir = make_out_dir(options.out_dir, scenario.name) if options.write else None
     recorder = open_recorder(out_dir)
     progress = Progress(options.stream if options.progress else None, scenario.name)
@@ -131,13 +134,20 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
     return summary
 
 
+def pick_position(scenario: Scenario) -> tuple[float, float, float]:
+    """Where the episode's robot picks the object up and retreats to (flange, base frame [m]):
+    the scenario's ``handover.pick_position_m``, else :data:`HOME_POSITION_M`."""
+    pick = scenario.handover.pick_position_m
+    return HOME_POSITION_M if pick is None else pick
+
+
 def episode_metadata(scenario: Scenario, config: ControllerConfig) -> dict[str, Any]:
     """What a replay needs to rebuild the controller of this episode."""
     return {
         "scenario": scenario.name,
         "handover_position_m": list(scenario.handover.position_m),
         "orientation_rpy": list(scenario.handover.orientation_rpy),
-        "home_position_m": list(HOME_POSITION_M),
+        "home_position_m": list(pick_position(scenario)),
         "time_limit_s": scenario.time_limit_s,
         "expect": scenario.expect,
         "controller": dataclasses.asdict(config),

@@ -24,6 +24,8 @@ if TYPE_CHECKING:
     from handover.tune.run import TuningResult
 
 NAME = "tune"
+#: Episodes the falsifier runs without --budget (about 7 minutes on two quiet cores).
+DEFAULT_BUDGET = 1200
 HELP = "tune the release thresholds over a population of simulated takers"
 
 
@@ -88,6 +90,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "reference episodes between candidates (same results, ~15x slower; a cross-check)",
     )
     parser.add_argument(
+        "--from-home",
+        action="store_true",
+        help="run the takers' episodes from home (acquire, transport) as the demo does, "
+        "instead of from the presentation (about twice the time)",
+    )
+    parser.add_argument(
+        "--falsify",
+        action="store_true",
+        help="after the sweep, search adaptively within the population's ranges for takers "
+        "the recommendation (and the configuration run now) drop an object for",
+    )
+    parser.add_argument(
+        "--budget",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"episodes the falsifier may run (default {DEFAULT_BUDGET})",
+    )
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit with 1 when the recommendation is NOT SAFE (the sweep, the holdout or the "
+        "falsifier found an unsafe episode)",
+    )
+    parser.add_argument(
         "--ray",
         default=None,
         metavar="ADDRESS",
@@ -110,6 +137,10 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--workers must be >= 1 (got {args.workers})")
     if args.holdout_seed is not None and args.holdout_seed < 0:
         raise UserError(f"--holdout-seed must be >= 0 (got {args.holdout_seed})")
+    if args.budget is not None and not args.falsify:
+        raise UserError("--budget is the falsifier's: it needs --falsify")
+    if args.budget is not None and args.budget < 1:
+        raise UserError(f"--budget must be >= 1 (got {args.budget})")
     if args.holdout_seed == args.seed:
         raise UserError(
             f"--holdout-seed must differ from --seed (both {args.seed}): the same people "
@@ -130,12 +161,21 @@ def run(args: argparse.Namespace) -> int:
         exact=args.exact,
         workers=args.workers,
         ray_address=args.ray,
+        from_home=args.from_home,
+        falsify_budget=(args.budget or DEFAULT_BUDGET) if args.falsify else None,
     )
     result = run_tuning(request)
     if args.json:
         sys.stdout.write(json.dumps(result.as_json()) + "\n")
     else:
         _print_summary(result)
+    if not result.safe:
+        sys.stderr.write(
+            f"tune: NOT SAFE: the recommendation c{result.chosen:02d} dropped an object or "
+            f"released before a take (see {result.request.out_dir}/report.md)\n"
+        )
+        if args.strict:
+            return 1
     return 0
 
 
@@ -153,6 +193,8 @@ def _print_summary(result: TuningResult) -> None:
         )
     if result.holdout is not None:
         sys.stderr.write(holdout_summary(result.holdout) + "\n")
+    if result.falsified is not None:
+        sys.stderr.write(result.falsified.summary(result.chosen) + "\n")
     sys.stderr.write(
         f"  {result.request.out_dir}/controller.toml, report.md, pareto.png, "
         f"{sum(result.failures.values())} failing episodes in failures/\n"

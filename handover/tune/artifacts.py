@@ -9,9 +9,9 @@ from typing import Any
 
 from behaviors.config import ControllerConfig
 from handover.config import to_toml_value
-from handover.tune.population import Population, sample_mapping, scenario_toml
+from handover.tune.population import scenario_toml
 from handover.tune.report import CandidateMetrics
-from handover.tune.sweep import EpisodeResult
+from handover.tune.sweep import EpisodeResult, SweepJob
 
 
 def config_toml(config: ControllerConfig, header: str = "") -> str:
@@ -34,14 +34,14 @@ def config_toml(config: ControllerConfig, header: str = "") -> str:
 
 def write_failures(
     out_dir: Path,
-    population: Population,
-    seed: int,
+    job: SweepJob,
     metrics: list[CandidateMetrics],
-    base_config: ControllerConfig,
     results: list[EpisodeResult],
 ) -> dict[int, int]:
-    """Every failing episode as ``out_dir/failures/cNN/NAME.toml`` beside that candidate's
-    ``controller.toml``; returns the number of files per candidate."""
+    """Every failing episode as ``out_dir/failures/cNN/NAME.toml`` (the scenario as ``job``
+    ran it) beside that candidate's ``controller.toml``; returns the number of files per
+    candidate."""
+    population, seed = job.population, job.seed
     counts: dict[int, int] = {}
     for r in results:
         if not r.failed:
@@ -52,11 +52,11 @@ def write_failures(
             thresholds = metrics[r.candidate].thresholds
             header = f"Candidate c{r.candidate:02d} of handover tune: {thresholds.label()}"
             (folder / "controller.toml").write_text(
-                config_toml(thresholds.apply(base_config), header)
+                config_toml(thresholds.apply(job.base_config), header)
             )
             counts[r.candidate] = 0
         counts[r.candidate] += 1
-        mapping = sample_mapping(population, r.index, seed)
+        mapping = job.mapping(r.index)
         comment = (
             f"Person {r.index} of population {population.name!r}, seed {seed}: failed with "
             f"candidate c{r.candidate:02d}.\n"
@@ -76,93 +76,117 @@ def plot_pareto(
     path: Path,
     current: int | None = None,
 ) -> None:
-    """Unsafe and kept episodes against release latency, one point per candidate (PNG);
-    a star for the recommendation, a diamond for ``current`` (the configuration run now)."""
+    """Every candidate as a point (PNG): its unsafe rate's 95 % upper bound (drops and false
+    releases, Clopper-Pearson) against its median release latency, a line to its p95, the
+    kept rate as the colour; a red ring where some episode was unsafe; one label per spot,
+    placed so that labels do not overlap; the recommendation (star) and the configuration run
+    now (diamond) named."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib import colormaps
+    from matplotlib.colors import Normalize
 
-    fig, ax = plt.subplots(figsize=(8.5, 6.0), dpi=120)
+    fig, ax = plt.subplots(figsize=(9.0, 6.0), dpi=120)
     n = max(1, metrics[0].episodes)
-    points: list[tuple[float, float, str]] = []
-    for i, m in enumerate(metrics):
-        if m.latency_p50_s is None or m.latency_p95_s is None:
-            continue
+    plotted = [i for i, m in enumerate(metrics) if m.latency_p50_s is not None]
+    kept = [metrics[i].kept_rate * 100 for i in plotted]
+    norm = Normalize(vmin=min(kept, default=0.0), vmax=max(max(kept, default=1.0), 1e-6))
+    cmap = colormaps["viridis"]
+    spots: dict[tuple[float, float], list[int]] = {}
+    for i in plotted:
+        m = metrics[i]
+        assert m.latency_p50_s is not None and m.latency_p95_s is not None
         x50, x95 = m.latency_p50_s * 1000, m.latency_p95_s * 1000
-        y = (m.unsafe + m.kept) / n * 100
-        on_front = i in front
-        colour = "tab:red" if m.unsafe else "tab:blue"
-        ax.plot([x50, x95], [y, y], color=colour, alpha=0.35, lw=1.5)
+        y = m.unsafe_rate_upper95 * 100
+        colour = cmap(norm(m.kept_rate * 100))
+        ax.plot([x50, x95], [y, y], color=colour, alpha=0.35, lw=1.2, zorder=1)
         ax.scatter(
             [x50],
             [y],
-            s=60 if on_front else 36,
-            facecolors=colour if on_front else "none",
-            edgecolors=colour,
+            s=70 if i in front else 40,
+            color=colour,
+            edgecolors="tab:red" if m.unsafe else "black",
+            linewidths=1.8 if m.unsafe else 0.5,
             zorder=3,
         )
-        points.append((x50, y, f"c{i:02d}"))
-    _label_groups(ax, points)
-    # Per marked candidate: its name and marker style (a star: recommended; a hollow
-    # diamond: the configuration swept from).
+        spots.setdefault((round(x50, 1), round(y, 4)), []).append(i)
     marks: list[tuple[int, str, dict[str, Any]]] = [
-        (chosen, "recommended", {"marker": "*", "s": 320, "color": "gold", "zorder": 4})
+        (chosen, "recommended", {"marker": "*", "s": 380, "color": "gold"})
     ]
     if current is not None:
-        diamond = {"marker": "D", "s": 110, "facecolors": "none", "linewidths": 1.8, "zorder": 5}
-        marks.append((current, "current", diamond))
+        marks.append(
+            (current, "current", {"marker": "D", "s": 150, "facecolors": "none", "lw": 1.8})
+        )
     for i, name, style in marks:
         m = metrics[i]
-        if m.latency_p50_s is not None:
-            ax.scatter(
-                [m.latency_p50_s * 1000],
-                [(m.unsafe + m.kept) / n * 100],
-                edgecolors="black",
-                label=f"{name} c{i:02d}: {m.thresholds.label()}",
-                **style,
-            )
-    ax.scatter([], [], color="tab:blue", label="no drop or false release")
-    ax.scatter([], [], color="tab:red", label="some drops or false releases")
-    ax.scatter([], [], facecolors="none", edgecolors="grey", label="hollow: off the Pareto front")
+        if m.latency_p50_s is None:
+            continue
+        ax.scatter(
+            [m.latency_p50_s * 1000],
+            [m.unsafe_rate_upper95 * 100],
+            edgecolors="black",
+            zorder=4 if name == "recommended" else 5,
+            label=f"{name} c{i:02d}: {m.thresholds.label()}",
+            **style,
+        )
+    xs = [x for x, _ in spots] or [0.0]
+    ys = [y for _, y in spots] or [0.0]
+    span_x = max(xs) - min(xs) or 50.0
+    span_y = max(ys) - min(ys) or max(max(ys), 0.05)
+    ax.set_xlim(min(xs) - 0.08 * span_x, max(xs) + 0.25 * span_x)
+    ax.set_ylim(min(ys) - 0.6 * span_y, max(ys) + 0.9 * span_y)
+    named = {chosen: "recommended", **({current: "current"} if current is not None else {})}
+    _place_labels(fig, ax, spots, named)
+    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label="kept rate [%]")
+    ax.scatter([], [], color="white", edgecolors="tab:red", lw=1.8, label="red ring: unsafe")
     ax.plot([], [], color="grey", alpha=0.5, label="line: median to p95 latency")
     unplotted = [f"c{i:02d}" for i, m in enumerate(metrics) if m.latency_p50_s is None]
     if unplotted:
         fig.text(0.01, 0.01, "never released (not plotted): " + ", ".join(unplotted), fontsize=7)
     ax.set_xlabel("release latency, median (line to p95) [ms]")
-    ax.set_ylabel("failed episodes: dropped, false release or kept [%]")
+    ax.set_ylabel("unsafe rate, 95 % upper bound [%] (drops and false releases)")
     ax.set_title(f"Release gate candidates over {n} sampled takers")
     ax.grid(True, alpha=0.3)
-    top = max((y for _, y, _ in points), default=0.0)
-    ax.set_ylim(-0.5, top * 1.12 + 1.0)
-    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=1)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
 
 
-def _label_groups(ax: Any, points: list[tuple[float, float, str]]) -> None:
-    """One label per cluster of candidates on (nearly) the same spot, alternating above and
-    below the points so that neighbouring labels do not overlap."""
-    if not points:
-        return
-    xs = [p[0] for p in points]
-    tolerance = 0.02 * max(1.0, max(xs) - min(xs))
-    groups: list[tuple[float, float, list[str]]] = []
-    for x, y, name in sorted(points, key=lambda p: (p[1], p[0])):
-        if groups and groups[-1][1] == y and abs(x - groups[-1][0]) <= tolerance:
-            groups[-1][2].append(name)
-        else:
-            groups.append((x, y, [name]))
-    for k, (x, y, names) in enumerate(groups):
-        names.sort()
-        text = "\n".join(", ".join(names[j : j + 4]) for j in range(0, len(names), 4))
-        above = k % 2 == 0
-        ax.annotate(
-            text,
-            (x, y),
-            textcoords="offset points",
-            xytext=(4, 6 if above else -8),
-            va="bottom" if above else "top",
-            fontsize=7,
-        )
+def _place_labels(
+    fig: Any, ax: Any, spots: dict[tuple[float, float], list[int]], named: dict[int, str]
+) -> None:
+    """One label per spot (the candidates on it), each moved up or down in steps until its
+    box overlaps no label placed before it and no point (display coordinates), with a leader
+    line when moved; the recommendation and the configuration run now are named."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    to_display = ax.transData.transform
+    points = [to_display(xy) for xy in spots]
+    placed: list[Any] = []
+    for (x, y), members in sorted(spots.items()):
+        members.sort()
+        names = [f"c{i:02d}" + (f" ({named[i]})" if i in named else "") for i in members]
+        text = "\n".join(", ".join(names[j : j + 3]) for j in range(0, len(names), 3))
+        bold = any(i in named for i in members)
+        for step in range(40):
+            dy = (step + 1) // 2 * 11 * (1 if step % 2 == 0 else -1)
+            label = ax.annotate(
+                text,
+                (x, y),
+                textcoords="offset points",
+                xytext=(6, 4 + dy),
+                fontsize=7,
+                fontweight="bold" if bold else "normal",
+                va="bottom",
+                arrowprops={"arrowstyle": "-", "color": "grey", "lw": 0.5} if dy else None,
+            )
+            box = label.get_window_extent(renderer).expanded(1.05, 1.15)
+            hits_label = any(box.overlaps(other) for other in placed)
+            hits_point = any(box.contains(px, py) for px, py in points)
+            if not hits_label and not hits_point:
+                placed.append(box)
+                break
+            label.remove()

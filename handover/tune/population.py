@@ -315,11 +315,17 @@ def sample_scenario(population: Population, index: int, seed: int) -> Scenario:
     return scenario
 
 
-def sample_mapping(population: Population, index: int, seed: int) -> dict[str, Any]:
-    """Person ``index`` of ``seed`` as a scenario file's mapping (plain floats, base frame)."""
+def sample_mapping(
+    population: Population, index: int, seed: int, rng: Any = None
+) -> dict[str, Any]:
+    """Person ``index`` of ``seed`` as a scenario file's mapping (plain floats, base frame).
+
+    ``rng``: where the uniform draws come from (anything with ``random()``; default
+    ``numpy.random.default_rng([seed, index])``): the falsifier hands in its own."""
     if index < 0 or seed < 0:
         raise ValueError("index and seed must be >= 0")
-    rng = np.random.default_rng([seed, index])
+    if rng is None:
+        rng = np.random.default_rng([seed, index])
     pop = population
     shape = pop.episode
     away = away_from_robot(shape.handover_position_m, "handover_position_m")

@@ -9,7 +9,11 @@ Metrics of a candidate over its N episodes (rates are fractions of all N episode
 - ``latency_p50_s`` / ``latency_p95_s``: release command minus the take's start, as the demo
   defines it, over the episodes released after a take;
 - ``tug_p50_s``: how long the person pulled or carried the load against the robot before the
-  object came free (gripper fully open minus the take's start), over the same episodes.
+  object came free (gripper fully open minus the take's start), over the same episodes;
+- ``drop_rate_upper95`` / ``false_release_rate_upper95``: the one-sided 95 % upper
+  Clopper-Pearson bounds on the two rates (:func:`upper95`): with 0 drops in N takers the
+  rate is below ``1 - 0.05 ** (1 / N)`` (0.15 % for 2,000, 0.03 % for 10,000) with 95 %
+  confidence, no lower.
 
 The choice is safety first: the fewest episodes dropped or released falsely, then the lowest
 ``kept_rate``, then the lowest p95 and median latency (ties: the earlier candidate). That
@@ -23,6 +27,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.stats import beta
 
 from handover.tune.population import Population
 from handover.tune.sweep import EpisodeResult, Thresholds
@@ -44,6 +49,23 @@ class CandidateMetrics:
     kept: int  # episodes kept though the person took hold
     failures: int  # episodes that failed in any way (also faults, releases of non-takers)
     faults: int  # episodes that ended in the controller's fault state
+    dropped: int = 0  # episodes dropped
+    false_releases: int = 0  # episodes released before any load transfer (drops included)
+
+    @property
+    def drop_rate_upper95(self) -> float:
+        """One-sided 95 % upper bound on the drop rate (Clopper-Pearson)."""
+        return upper95(self.dropped, self.episodes)
+
+    @property
+    def false_release_rate_upper95(self) -> float:
+        """One-sided 95 % upper bound on the false-release rate (Clopper-Pearson)."""
+        return upper95(self.false_releases, self.episodes)
+
+    @property
+    def unsafe_rate_upper95(self) -> float:
+        """One-sided 95 % upper bound on the unsafe rate (Clopper-Pearson)."""
+        return upper95(self.unsafe, self.episodes)
 
     @property
     def unsafe_rate(self) -> float:
@@ -55,7 +77,9 @@ class CandidateMetrics:
         return {
             "thresholds": self.thresholds.as_dict(),
             "drop_rate": self.drop_rate,
+            "drop_rate_upper95": self.drop_rate_upper95,
             "false_release_rate": self.false_release_rate,
+            "false_release_rate_upper95": self.false_release_rate_upper95,
             "kept_rate": self.kept_rate,
             "latency_p50_s": self.latency_p50_s,
             "latency_p95_s": self.latency_p95_s,
@@ -144,7 +168,18 @@ def candidate_metrics(thresholds: Thresholds, results: list[EpisodeResult]) -> C
         kept=kept,
         failures=sum(1 for r in results if r.failed),
         faults=sum(1 for r in results if r.outcome == "fault"),
+        dropped=dropped,
+        false_releases=false_releases,
     )
+
+
+def upper95(count: int, n: int) -> float:
+    """The one-sided 95 % upper Clopper-Pearson bound on a rate seen ``count`` times in ``n``
+    trials: the rate at which ``count`` or fewer would be seen only 5 % of the time
+    (``beta.ppf(0.95, count + 1, n - count)``; 1 when every trial or none was seen)."""
+    if n <= 0 or count >= n:
+        return 1.0
+    return round(float(beta.ppf(0.95, count + 1, n - count)), 8)
 
 
 def _rate(count: int, n: int) -> float:
@@ -192,14 +227,28 @@ def report_markdown(
     failure_counts: dict[int, int],
     current: int | None = None,
     holdout: Holdout | None = None,
+    falsify_section: list[str] | None = None,
+    safe: bool | None = None,
 ) -> str:
     """``report.md``: what was swept, the table, the choice and why, where the failures are;
     ``current``: the candidate that is the configuration run now (its own section);
-    ``holdout``: how the recommendation did on takers of another seed (its own section)."""
+    ``holdout``: how the recommendation did on takers of another seed (its own section);
+    ``falsify_section``: the falsifier's (its lines); ``safe``: the verdict (None: the
+    sweep's alone)."""
     rec = metrics[chosen]
     n = rec.episodes
+    if safe is None:
+        safe = rec.unsafe == 0 and (holdout is None or holdout.safe)
+    verdict = (
+        "**Safe** by every check that ran: no drop and no release before a take."
+        if safe
+        else "**NOT SAFE**: some check that ran (sweep, holdout, falsifier) found an "
+        "episode the recommendation dropped or released before the take; read them below."
+    )
     lines = [
         "# Release-threshold tuning",
+        "",
+        verdict,
         "",
         f"{len(metrics)} candidates x {n} sampled takers (population `{population.name}`, "
         f"seed {seed}); the same {n} people for every candidate.",
@@ -210,21 +259,26 @@ def report_markdown(
         "",
         _why(metrics, chosen),
         "",
-        f"Over {n} episodes: drop rate {_pct(rec.drop_rate)}, false-release rate "
-        f"{_pct(rec.false_release_rate)}, kept rate {_pct(rec.kept_rate)}, release latency "
+        f"Over {n} episodes: drop rate {_pct(rec.drop_rate)} (95 % upper bound "
+        f"{_pct(rec.drop_rate_upper95, 3)}), false-release rate "
+        f"{_pct(rec.false_release_rate)} (bound {_pct(rec.false_release_rate_upper95, 3)}), "
+        f"kept rate {_pct(rec.kept_rate)}, release latency "
         f"median {_ms(rec.latency_p50_s)} / p95 {_ms(rec.latency_p95_s)}, tug time median "
         f"{_ms(rec.tug_p50_s)}; {rec.failures} failing episodes ({rec.faults} faults).",
         "",
         *_current_section(metrics, chosen, current),
         *_holdout_section(holdout),
+        *(falsify_section or []),
         "## Candidates",
         "",
-        "Rates are shares of all episodes. Pareto: no other candidate is at least as good on "
-        "unsafe releases, kept and p95 latency and better on one. See `pareto.png`.",
+        "Rates are shares of all episodes; bound: the one-sided 95 % upper Clopper-Pearson "
+        "bound. Pareto: no other candidate is at least as good on unsafe releases, kept and "
+        "p95 latency and better on one. See `pareto.png`.",
         "",
-        "| # | share | pull [N] | dwell [ms] | grace [ms] | lift [N] | drop | false release "
-        "| kept | latency p50 / p95 [ms] | tug p50 [ms] | failures | Pareto |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| # | share | pull [N] | dwell [ms] | grace [ms] | lift [N] | fast take [N / ms] "
+        "| drop (bound) | false release (bound) | kept | latency p50 / p95 [ms] "
+        "| tug p50 [ms] | failures | Pareto |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for i, m in enumerate(metrics):
         t = m.thresholds
@@ -233,8 +287,10 @@ def report_markdown(
         mark = ", ".join(word for word in marks if word)
         lines.append(
             f"| c{i:02d} | {t.min_load_share:g} | {t.min_pull_n:g} | {t.dwell_s * 1000:g} "
-            f"| {t.grace_s * 1000:g} | {t.min_lift_n:g} | {_pct(m.drop_rate)} "
-            f"| {_pct(m.false_release_rate)} "
+            f"| {t.grace_s * 1000:g} | {t.min_lift_n:g} "
+            f"| {t.fast_rise_n:g} / {t.fast_window_s * 1000:g} "
+            f"| {_pct(m.drop_rate)} ({_pct(m.drop_rate_upper95, 3)}) "
+            f"| {_pct(m.false_release_rate)} ({_pct(m.false_release_rate_upper95, 3)}) "
             f"| {_pct(m.kept_rate)} | {_ms(m.latency_p50_s, unit=False)} / "
             f"{_ms(m.latency_p95_s, unit=False)} | {_ms(m.tug_p50_s, unit=False)} "
             f"| {m.failures} | {mark} |"
@@ -336,8 +392,8 @@ def _why(metrics: list[CandidateMetrics], chosen: int) -> str:
     return text
 
 
-def _pct(rate: float) -> str:
-    return f"{rate * 100:.2f} %"
+def _pct(rate: float, digits: int = 2) -> str:
+    return f"{rate * 100:.{digits}f} %"
 
 
 def _ms(value_s: float | None, unit: bool = True) -> str:

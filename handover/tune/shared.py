@@ -37,15 +37,16 @@ it). tests/handover/test_tune_shared.py checks the whole against full episodes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, replace
+from typing import Any
 
 from behaviors.config import ControllerConfig, GateThresholds
 from behaviors.controller import ControllerOutputs
 from behaviors.gate_trackers import DwellTracker
-from behaviors.release_gate import gate_step
+from behaviors.release_gate import DWELL_SLACK_S, gate_step, pushed
 from behaviors.states import HANDLING, ChartState
 from handover.record.cycle import CycleRecord
-from handover.tune.population import sample_scenario
 from handover.tune.sweep import EpisodeResult, SweepJob, run_task
 from handover.world.scenario import Scenario
 
@@ -57,19 +58,91 @@ DEADLINE_SLACK_S = 1e-9
 _LAPSE_EXITS = frozenset({"grab", "slip", "touch", "fault_detected"})
 
 
-def reference_config(base: ControllerConfig, grace_s: float) -> ControllerConfig:
+def reference_config(
+    base: ControllerConfig, grace_s: float, fast_window_s: float | None = None
+) -> ControllerConfig:
     """``base`` with ``grace_s`` and a gate that can never release: it needs a lift or a pull
-    of :data:`NEVER_N`, far above the force limit at which the safety rules fault first."""
+    of :data:`NEVER_N`, far above the force limit at which the safety rules fault first.
+    ``fast_window_s`` (default: the base's): the window over which it records the lift's
+    rise; the shortest of the candidates', from which :class:`RiseReplay` finds the others."""
     # Every other gate field (dwell, the onset-lift cap) stays the base's: the reference's
-    # recorded gate inputs are then the ones each candidate's own episode would see.
+    # recorded gate inputs are then the ones each candidate's own episode would see. The
+    # window only sets the recorded rise (the fast take is shut by fast_lift_n).
     gate = replace(
         base.gate,
         min_load_share=1.0,
         min_pull_n=NEVER_N,
         min_lift_n=NEVER_N,
         fast_lift_n=NEVER_N,
+        fast_window_s=base.gate.fast_window_s if fast_window_s is None else fast_window_s,
     )
     return replace(base, gate=gate, gestures=replace(base.gestures, grace_s=grace_s))
+
+
+def reference_window_s(gates: list[GateThresholds]) -> float | None:
+    """The shortest positive fast-take window among ``gates`` (None: no fast take at all)."""
+    windows = [g.fast_window_s for g in gates if g.fast_window_s > 0.0]
+    return min(windows) if windows else None
+
+
+class RiseReplay:
+    """The lift's rise over ``window_s`` from a reference that recorded it over a shorter or
+    equal ``reference_s``, the same numbers :class:`behaviors.gate_trackers.LiftRise` gives.
+
+    The controller restarts the rise on entering ``engaged`` and on every cycle before the
+    grab's onset has settled, so in each stay the recorded rise is NaN until
+    ``reference_s`` after the first settled cycle. The first recorded number shows which
+    cycle that was (the newest reading at least ``reference_s`` older, as the tracker's),
+    and is checked to the bit: ``lift - that lift``. From there on the rise over
+    ``window_s >= reference_s`` is the newest lift minus the newest settled reading at least
+    ``window_s`` older, NaN while there is none. :attr:`broken` is set if the check fails
+    (the candidate then runs its own episode).
+    """
+
+    __slots__ = ("window_s", "reference_s", "_t", "_lift", "_start", "_front", "broken")
+
+    def __init__(self, window_s: float, reference_s: float) -> None:
+        self.window_s = window_s
+        self.reference_s = reference_s
+        self._t: list[float] = []
+        self._lift: list[float] = []
+        self._start: int | None = None  # index of the stay's first settled reading
+        self._front = 0
+        self.broken = False
+
+    def reset(self) -> None:
+        """A new stay in ``engaged``."""
+        self._t.clear()
+        self._lift.clear()
+        self._start = None
+        self._front = 0
+
+    def feed(self, t_s: float, lift_n: float, recorded_rise_n: float) -> float:
+        """This gate cycle's lift [N] and the rise the reference recorded [N]; returns the
+        rise over :attr:`window_s` [N] (NaN before the tracker would have one)."""
+        times, lifts = self._t, self._lift
+        times.append(t_s)
+        lifts.append(lift_n)
+        start = self._start
+        if start is None:
+            if recorded_rise_n != recorded_rise_n:  # NaN: not settled, or not long enough
+                return math.nan
+            limit = self.reference_s - DWELL_SLACK_S
+            start = len(times) - 1
+            while start > 0 and not t_s - times[start] >= limit:
+                start -= 1
+            if lift_n - lifts[start] != recorded_rise_n and recorded_rise_n == recorded_rise_n:
+                self.broken = True
+            self._start = self._front = start
+        limit = self.window_s - DWELL_SLACK_S
+        front = self._front
+        last = len(times) - 1
+        while front < last and t_s - times[front + 1] >= limit:
+            front += 1
+        self._front = front
+        if t_s - times[front] >= limit:
+            return lift_n - lifts[front]
+        return math.nan
 
 
 def opening_delay_s(scenario: Scenario) -> float:
@@ -100,14 +173,32 @@ def open_step(release_step: int, period_s: float, delay_s: float) -> int:
 
 
 class GateReplay:
-    """One candidate's release gate over the reference's cycles: its first release cycle."""
+    """One candidate's release gate over the reference's cycles: its first release cycle.
 
-    __slots__ = ("thresholds", "_dwell", "release_k")
+    With ``margin`` it also measures how close the gate came to opening before the take
+    (:attr:`peak_before_take`: the highest closeness held for the dwell, 1 or more where it
+    opened; :func:`closeness`) and what the person held by the gate's own reading when it
+    opened (:attr:`held_at_release`): the falsifier's guide (handover.tune.falsify).
+    """
 
-    def __init__(self, thresholds: GateThresholds) -> None:
+    __slots__ = (
+        "thresholds",
+        "_dwell",
+        "release_k",
+        "_margin",
+        "_recent",
+        "peak_before_take",
+        "held_at_release",
+    )
+
+    def __init__(self, thresholds: GateThresholds, margin: bool = False) -> None:
         self.thresholds = thresholds
         self._dwell = DwellTracker()
         self.release_k: int | None = None
+        self._margin = margin
+        self._recent: list[tuple[float, float]] = []  # (t, closeness) within the dwell
+        self.peak_before_take = -math.inf
+        self.held_at_release: float | None = None
 
     def feed(
         self,
@@ -115,22 +206,69 @@ class GateReplay:
         t_s: float,
         entered_engaged: bool,
         gate: tuple[bool, float, float, float, float] | None,
+        before_take: bool = True,
     ) -> bool:
         """Cycle ``k`` (``gate``: the gate's inputs grab held, load share, lift [N], pull [N],
-        the lift's rise [N] if the controller evaluated it); returns True on the cycle this
-        candidate releases."""
+        the lift's rise [N] over this candidate's window, if the controller evaluated it;
+        ``before_take``: the person's take has not begun in this grab); returns True on the
+        cycle this candidate releases."""
         if self.release_k is not None:
             return False
         if entered_engaged:  # (re-)entered this cycle, before the gate ran: the dwell resets
             self._dwell.reset()
+            self._recent.clear()
         if gate is None:
             return False
         grab, share, lift, pull, rise = gate
         verdict = gate_step(self._dwell, t_s, grab, share, lift, pull, rise, self.thresholds)
+        if self._margin:
+            self._track(t_s, gate, before_take)
         if verdict.release:
             self.release_k = k
+            if self._margin:
+                held = max(share, pull / self.thresholds.min_pull_n)
+                self.held_at_release = min(max(held, 0.0), 1.0) if held == held else 0.0
             return True
         return False
+
+    def _track(
+        self, t_s: float, gate: tuple[bool, float, float, float, float], before_take: bool
+    ) -> None:
+        recent = self._recent
+        recent.append((t_s, closeness(gate, self.thresholds)))
+        horizon = t_s - self.thresholds.dwell_s - DWELL_SLACK_S
+        while recent[0][0] < horizon:
+            recent.pop(0)
+        if before_take:
+            held = min(c for _, c in recent)
+            if held > self.peak_before_take:
+                self.peak_before_take = held
+
+
+def _ratio(value: float, threshold: float) -> float:
+    """``value / threshold``, 1 or more where the value reaches the threshold (NaN: 0)."""
+    if value != value:
+        return 0.0
+    if threshold <= 0.0:
+        return 2.0 if value >= threshold else 0.0
+    return value / threshold
+
+
+def closeness(gate: tuple[bool, float, float, float, float], thresholds: GateThresholds) -> float:
+    """How close one cycle's gate inputs are to the gate's condition: 1 or more where it
+    holds, the ratio of each input to its threshold otherwise (an AND is the smallest ratio,
+    an OR the largest; no grab, or a push towards the robot on the load path: 0)."""
+    grab, share, lift, pull, rise = gate
+    if not grab:
+        return 0.0
+    load = 0.0
+    if not pushed(lift, pull, thresholds):
+        by_lift = _ratio(lift, thresholds.min_lift_n)
+        if thresholds.fast_window_s > 0.0 and rise == rise:
+            fast = min(_ratio(lift, thresholds.fast_lift_n), _ratio(rise, thresholds.fast_rise_n))
+            by_lift = max(by_lift, fast)
+        load = min(_ratio(share, thresholds.min_load_share), by_lift)
+    return max(load, _ratio(pull, thresholds.min_pull_n))
 
 
 class GraceWatch:
@@ -186,7 +324,12 @@ class Served:
 
 class ReferenceRun:
     """The observer of one reference episode: records the cycles, replays every candidate's
-    gate as they come, and stops the episode once nothing more can be learnt from it."""
+    gate as they come, and stops the episode once nothing more can be learnt from it.
+
+    ``reference_window_s``: the window of the rise the reference records (its
+    configuration's ``fast_window_s``); a candidate with a longer one gets its rise from a
+    :class:`RiseReplay`. ``margin``: measure each candidate's closeness to opening too.
+    """
 
     def __init__(
         self,
@@ -195,6 +338,8 @@ class ReferenceRun:
         delay_s: float,
         period_s: float,
         n_cycles: int,
+        reference_window_s: float | None = None,
+        margin: bool = False,
     ) -> None:
         self.grace_s = reference_grace_s
         self.n_cycles = n_cycles  # the episode's control cycles at most (its time limit)
@@ -204,10 +349,18 @@ class ReferenceRun:
         unique: dict[GateThresholds, GateReplay] = {}
         for gate, _ in candidates.values():
             if gate not in unique:
-                unique[gate] = GateReplay(gate)
+                unique[gate] = GateReplay(gate, margin)
         self.replays = {c: unique[gate] for c, (gate, _) in candidates.items()}
         self.grace_of = {c: grace for c, (_, grace) in candidates.items()}
         self.watches = {g: GraceWatch(g, reference_grace_s) for g in set(self.grace_of.values())}
+        # The rise over each window the reference does not record itself.
+        self.rises: dict[float, RiseReplay] = {}
+        if reference_window_s is not None:
+            for gate in unique:
+                w = gate.fast_window_s
+                if w > 0.0 and w != reference_window_s and w not in self.rises:
+                    self.rises[w] = RiseReplay(w, reference_window_s)
+        self._reference_window_s = reference_window_s
         self._live = list(unique.values())  # not released yet
         self._watching = [w for g, w in self.watches.items() if g != reference_grace_s]
         self.t_s: list[float] = []
@@ -224,30 +377,46 @@ class ReferenceRun:
         t = record.t_s
         if self.step0 is None:
             self.step0 = int(round(t / self.period_s))
-        if outputs.state is ChartState.RELEASING:  # reference_config makes this impossible
+        state = outputs.state
+        if state is ChartState.RELEASING:  # reference_config makes this impossible
             raise RuntimeError("the reference episode released: its gate must never open")
-        truth = record.truth or {}
+        truth = record.truth or _NO_TRUTH
+        take_start = truth.get("take_start_s")
         self.t_s.append(t)
-        self.state.append(outputs.state)
+        self.state.append(state)
         self.holding.append(bool(truth.get("holding", False)))
-        self.take_start_s.append(truth.get("take_start_s"))
+        self.take_start_s.append(take_start)
         sent = outputs.events_sent
         for watch in self._watching:
             watch.feed(k, t, sent)
         g = record.gate
         if sent or g is not None:
+            entered = "grab" in sent  # only a transition into engaged accepts it
+            if entered:
+                for rise in self.rises.values():
+                    rise.reset()
             inputs = None
+            rises: dict[float, float] = {}
             if g is not None:
+                lift = float(g["lift_n"])
+                recorded = float(g["lift_rise_n"])
                 inputs = (
                     bool(g["grab_held"]),
                     float(g["load_share"]),
-                    float(g["lift_n"]),
+                    lift,
                     float(g["pull_n"]),
-                    float(g["lift_rise_n"]),
+                    recorded,
                 )
-            entered = "grab" in sent  # only a transition into engaged accepts it
+                for window, rise in self.rises.items():
+                    rises[window] = rise.feed(t, lift, recorded)
+            before_take = take_start is None or t < take_start
             for replay in self._live:
-                if replay.feed(k, t, entered, inputs):
+                given = inputs
+                if given is not None and rises:
+                    w = replay.thresholds.fast_window_s
+                    if w in rises:
+                        given = (*given[:4], rises[w])
+                if replay.feed(k, t, entered, given, before_take):
                     self._horizon_k = max(self._horizon_k, self.open_k(k) - 1)
             self._live = [r for r in self._live if r.release_k is None]
         self.final = outputs
@@ -271,7 +440,11 @@ class ReferenceRun:
 
     def serve(self, candidate: int) -> Served | None:
         """The candidate's result, or None when this reference does not determine it."""
-        release_k = self.replays[candidate].release_k
+        replay = self.replays[candidate]
+        w = replay.thresholds.fast_window_s
+        if w in self.rises and self.rises[w].broken:
+            return None  # its rise could not be found from the recorded one: its own episode
+        release_k = replay.release_k
         diverged_k = self.watches[self.grace_of[candidate]].diverged_k
         if release_k is not None and (diverged_k is None or release_k < diverged_k):
             o = self.open_k(release_k)
@@ -304,6 +477,9 @@ class ReferenceRun:
         )
 
 
+_NO_TRUTH: dict[str, Any] = {}
+
+
 def _r(value: float | None) -> float | None:
     return None if value is None else round(value, 4)
 
@@ -321,15 +497,27 @@ def run_person(job: SweepJob, index: int) -> list[EpisodeResult]:
     """Every candidate's episode with person ``index``, from as few simulations as exactness
     allows: a reference per grace value that some candidate still needs (in the order the
     candidates list them), then a full episode for any candidate none of them served."""
+    return run_references(job, index)[0]
+
+
+def run_references(
+    job: SweepJob, index: int, margin: bool = False, scenario: Scenario | None = None
+) -> tuple[list[EpisodeResult], dict[int, GateReplay]]:
+    """:func:`run_person`'s results, and each candidate's gate replay from the reference that
+    served it (``margin``: with its closeness to opening, for the falsifier); ``scenario``:
+    this person instead of the job's person ``index``."""
     from handover.episode import EpisodeOptions, run_episode
     from handover.world.sim_params import load_sim_params
 
-    scenario = sample_scenario(job.population, index, job.seed)
+    if scenario is None:
+        scenario = job.scenario(index)
     period_s = load_sim_params(overrides=scenario.sensor).arm.period_s
     n_cycles = int(round(scenario.time_limit_s / period_s))  # as handover.drive.drive
     delay_s = opening_delay_s(scenario)
     gates = {c: t.apply(job.base_config).gate for c, t in enumerate(job.candidates)}
+    window_s = reference_window_s(list(gates.values()))
     results: dict[int, EpisodeResult] = {}
+    replays: dict[int, GateReplay] = {}
     pending = list(range(len(job.candidates)))
     for grace_s in first_of_each([t.grace_s for t in job.candidates]):
         if not any(job.candidates[c].grace_s == grace_s for c in pending):
@@ -340,8 +528,10 @@ def run_person(job: SweepJob, index: int) -> list[EpisodeResult]:
             delay_s,
             period_s,
             n_cycles,
+            reference_window_s=window_s,
+            margin=margin,
         )
-        config = reference_config(job.base_config, grace_s)
+        config = reference_config(job.base_config, grace_s, window_s)
         options = EpisodeOptions(controller=config, write=False, progress=False, observer=run)
         run_episode(scenario, options)
         for c in list(pending):
@@ -355,7 +545,8 @@ def run_person(job: SweepJob, index: int) -> list[EpisodeResult]:
                     **asdict(served),
                     source="reference" if job.candidates[c].grace_s == grace_s else "shared",
                 )
+                replays[c] = run.replays[c]
                 pending.remove(c)
     for c in pending:
-        results[c] = run_task(job, c, index)
-    return [results[c] for c in sorted(results)]
+        results[c] = run_task(job, c, index, scenario)
+    return [results[c] for c in sorted(results)], replays

@@ -27,11 +27,16 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 from behaviors.config import ControllerConfig, GateThresholds, GestureTiming
 from handover.config import FieldError, from_mapping, load_toml
-from handover.tune.population import Population, sample_scenario
+from handover.tune.population import Population, sample_mapping
+from handover.tune.presentation import mapping_scenario, presentation_mapping
+from handover.world.scenario import Scenario
+
+#: The gate's own defaults, for the fast take's fields a candidate does not set.
+_GATE_DEFAULTS = GateThresholds()
 
 
 @dataclass(frozen=True)
@@ -43,10 +48,19 @@ class Thresholds:
     dwell_s: float  # [s] how long the condition must hold
     grace_s: float  # [s] after a grab offset: no new contact within it = let go
     min_lift_n: float = 1.0  # [N] the carried share must also weigh this much (light objects)
+    fast_rise_n: float = _GATE_DEFAULTS.fast_rise_n  # [N] the fast take's rise ...
+    fast_window_s: float = _GATE_DEFAULTS.fast_window_s  # [s] ... over this long (0: off)
 
     def __post_init__(self) -> None:
         # Same ranges as the controller's own checks (raises ParameterError naming the field).
-        GateThresholds(self.min_load_share, self.min_pull_n, self.dwell_s, self.min_lift_n)
+        GateThresholds(
+            self.min_load_share,
+            self.min_pull_n,
+            self.dwell_s,
+            self.min_lift_n,
+            fast_rise_n=self.fast_rise_n,
+            fast_window_s=self.fast_window_s,
+        )
         GestureTiming(self.grace_s)
 
     def apply(self, config: ControllerConfig) -> ControllerConfig:
@@ -57,31 +71,52 @@ class Thresholds:
             min_pull_n=self.min_pull_n,
             dwell_s=self.dwell_s,
             min_lift_n=self.min_lift_n,
+            fast_rise_n=self.fast_rise_n,
+            fast_window_s=self.fast_window_s,
         )
         return replace(config, gate=gate, gestures=replace(config.gestures, grace_s=self.grace_s))
 
     def as_dict(self) -> dict[str, float]:
-        """The five values by name (the JSON ``thresholds`` object)."""
+        """The seven values by name (the JSON ``thresholds`` object)."""
         return {k: float(v) for k, v in asdict(self).items()}
 
     def label(self) -> str:
-        """A short readable name, e.g.
-        ``share 0.30 | pull 3.0 N | dwell 60 ms | grace 200 ms | lift 1.0 N``."""
+        """A short readable name, e.g. ``share 0.30 | pull 3.0 N | dwell 60 ms | grace 200 ms
+        | lift 1.0 N | fast 0.62 N in 40 ms``."""
         return (
             f"share {self.min_load_share:.2f} | pull {self.min_pull_n:.1f} N | "
             f"dwell {self.dwell_s * 1000:.0f} ms | grace {self.grace_s * 1000:.0f} ms | "
-            f"lift {self.min_lift_n:.1f} N"
+            f"lift {self.min_lift_n:.1f} N | fast {self.fast_rise_n:.2f} N in "
+            f"{self.fast_window_s * 1000:.0f} ms"
         )
 
     @classmethod
     def of(cls, config: ControllerConfig) -> Thresholds:
         """The thresholds a configuration uses."""
         g = config.gate
-        return cls(g.min_load_share, g.min_pull_n, g.dwell_s, config.gestures.grace_s, g.min_lift_n)
+        return cls(
+            g.min_load_share,
+            g.min_pull_n,
+            g.dwell_s,
+            config.gestures.grace_s,
+            g.min_lift_n,
+            g.fast_rise_n,
+            g.fast_window_s,
+        )
 
 
 #: The grid's dimensions, in the candidates' order.
-GRID_FIELDS = ("min_load_share", "min_pull_n", "dwell_s", "grace_s", "min_lift_n")
+GRID_FIELDS = (
+    "min_load_share",
+    "min_pull_n",
+    "dwell_s",
+    "grace_s",
+    "min_lift_n",
+    "fast_rise_n",
+    "fast_window_s",
+)
+#: The dimensions a grid may leave empty: the base configuration's own value then.
+_BASE_FIELDS = ("fast_rise_n", "fast_window_s")
 
 
 @dataclass(frozen=True)
@@ -94,29 +129,34 @@ class SearchGrid:
     not three (``current`` no longer adds one). ``min_lift_n`` is there for light
     objects: a 0.1 kg object carried whole weighs 0.98 N, and a firm grip's wobble lifts a
     light object by 1-2 N; takers the robot holds on to tug (the population's ``p_insist``),
-    so a 2 N floor costs few kept handovers (docs/tuning.md)."""
+    so a 2 N floor costs few kept handovers (docs/tuning.md). The fast take's rise and window
+    (``fast_rise_n``, ``fast_window_s``) are the base configuration's unless a grid names
+    values (empty: the configuration's)."""
 
     min_load_share: tuple[float, ...] = (0.1, 0.2)
     min_pull_n: tuple[float, ...] = (2.5, 3.0)
     dwell_s: tuple[float, ...] = (0.02, 0.04)
     grace_s: tuple[float, ...] = (0.2, 0.3)
     min_lift_n: tuple[float, ...] = (1.5, 2.0)
+    fast_rise_n: tuple[float, ...] = ()
+    fast_window_s: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         for name in GRID_FIELDS:
             values = getattr(self, name)
-            if not values:
+            if not values and name not in _BASE_FIELDS:
                 raise FieldError(name, values, "expected at least one value")
             if len(set(values)) != len(values):
                 raise FieldError(name, values, "values repeat")
         self.candidates()  # every value within the controller's ranges
 
-    def candidates(self) -> list[Thresholds]:
-        """The grid's candidates, in a fixed order (share, pull, dwell, grace, lift)."""
-        return [
-            Thresholds(*combo)
-            for combo in itertools.product(*(getattr(self, name) for name in GRID_FIELDS))
-        ]
+    def candidates(self, base: ControllerConfig | None = None) -> list[Thresholds]:
+        """The grid's candidates, in a fixed order (share, pull, dwell, grace, lift, fast
+        rise, fast window); an empty dimension takes ``base``'s value (the gate's default
+        without a base)."""
+        gate = base.gate if base is not None else _GATE_DEFAULTS
+        dims = [getattr(self, name) or (getattr(gate, name),) for name in GRID_FIELDS]
+        return [Thresholds(*combo) for combo in itertools.product(*dims)]
 
 
 def with_current(
@@ -134,8 +174,7 @@ def with_current(
 
 def load_grid(path: Path, base: ControllerConfig) -> SearchGrid:
     """The candidate grid of a ``--grid`` file; a dimension the file leaves out keeps
-    ``base``'s single value (a four-key file from before ``min_lift_n`` was tuned means the
-    same candidates as it did then). Errors name the file and the field."""
+    ``base``'s single value. Errors name the file and the field."""
     shipped = Thresholds.of(base)
     data = {name: [getattr(shipped, name)] for name in GRID_FIELDS} | load_toml(path)
     return from_mapping(SearchGrid, data, source=str(path))
@@ -151,6 +190,18 @@ class SweepJob:
     episodes: int
     seed: int
     exact: bool = False  # every (candidate, person) pair its own full episode
+    #: Run the sampled takers' episodes from home (acquire, transport) instead of their
+    #: presentation episodes (handover.tune.presentation).
+    from_home: bool = False
+
+    def mapping(self, index: int) -> dict[str, Any]:
+        """Person ``index``'s scenario mapping as this job runs it."""
+        mapping = sample_mapping(self.population, index, self.seed)
+        return mapping if self.from_home else presentation_mapping(mapping, self.population)
+
+    def scenario(self, index: int) -> Scenario:
+        """Person ``index``'s scenario as this job runs it (validated like a file)."""
+        return mapping_scenario(self.mapping(index), f"{self.population.name}[{index}]")
 
     def tasks(self) -> list[tuple[int, int]]:
         """(candidate, person) pairs, person-major so partial progress covers all candidates."""
@@ -200,11 +251,15 @@ class EpisodeResult:
         return self.outcome != self.expect or self.false_release
 
 
-def run_task(job: SweepJob, candidate: int, index: int) -> EpisodeResult:
-    """Episode ``index`` with candidate ``candidate``: a pure function of its arguments."""
+def run_task(
+    job: SweepJob, candidate: int, index: int, scenario: Scenario | None = None
+) -> EpisodeResult:
+    """Episode ``index`` with candidate ``candidate``: a pure function of its arguments
+    (``scenario``: this person instead of the job's person ``index``)."""
     from handover.episode import EpisodeOptions, run_episode
 
-    scenario = sample_scenario(job.population, index, job.seed)
+    if scenario is None:
+        scenario = job.scenario(index)
     config = job.candidates[candidate].apply(job.base_config)
     summary = run_episode(scenario, EpisodeOptions(controller=config, write=False, progress=False))
     return EpisodeResult(

@@ -72,16 +72,23 @@ class HandoverSpec:
 
     position_m: tuple[float, float, float]
     orientation_rpy: tuple[float, float, float] = (math.pi, 0.0, 0.0)  # gripper pointing down
+    #: Where the robot picks the object up and retreats to (flange, base frame [m]); None: the
+    #: robot's home (:data:`handover.episode.HOME_POSITION_M`). Equal to ``position_m``, the
+    #: object is picked at the handover pose and the transport has no length (the tuner's
+    #: presentation episodes, docs/tuning.md).
+    pick_position_m: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
-        reach = math.hypot(*self.position_m)
-        if not 0.2 <= reach <= 0.8:
-            raise FieldError(
-                "position_m",
-                self.position_m,
-                f"distance {reach:.2f} m from the base, expected 0.2-0.8",
-            )
-        away_from_robot(self.position_m, "position_m")
+        for name in ("position_m", "pick_position_m"):
+            position = getattr(self, name)
+            if position is None:
+                continue
+            reach = math.hypot(*position)
+            if not 0.2 <= reach <= 0.8:
+                raise FieldError(
+                    name, position, f"distance {reach:.2f} m from the base, expected 0.2-0.8"
+                )
+            away_from_robot(position, name)
 
 
 def away_from_robot(position_base_m: tuple[float, float, float], name: str) -> np.ndarray:

@@ -1,96 +1,76 @@
-"""How fast ``handover tune`` runs: episodes per second per worker, and what a full sweep costs.
+"""How fast ``handover tune`` runs: CPU per taker from home and from the presentation, and
+what sweeps of 2,000 and 10,000 takers cost.
 
-Samples takers of the shipped population and runs, in this process:
-
-1. ``--exact``'s way: one full episode per (candidate, person) pair, with the shipped
-   thresholds (every candidate's episode costs about the same) -- CPU time per episode;
-2. the default way: :func:`handover.tune.shared.run_person` for the default candidates (32) --
-   CPU time per person, i.e. per one episode of each candidate, and how each result was found;
-
-then the default way through the sweep's worker pool, and projects the wall time of 2,000
-episodes per candidate for the default grid on this machine's cores.
-Usage: ``python benchmarks/bench_tune.py [N]``.
+Samples takers of the shipped population (seed 7) and runs, in this process, for the default
+32 candidates: :func:`handover.tune.shared.run_person` on each taker's episode from home
+(``--from-home``) and on its presentation episode (the default), measuring CPU time
+(``time.process_time``: the figure a loaded machine changes least), then the default way
+through the sweep's two-worker pool (wall time, on whatever else the machine runs). Projects
+the wall time of 2,000 and 10,000 takers on two quiet cores from the CPU per taker, and
+prints the load average beside it. Usage: ``python benchmarks/bench_tune.py [N]``.
 """
 
 from __future__ import annotations
 
-import collections
+import os
 import statistics
 import sys
 import time
 
 import torch
 
-from handover.episode import EpisodeOptions, load_controller_config, run_episode
-from handover.tune.population import load_population, sample_scenario
+from handover.episode import load_controller_config
+from handover.tune.population import load_population
 from handover.tune.shared import run_person
-from handover.tune.sweep import SearchGrid, SweepJob, default_workers, run_local
+from handover.tune.sweep import SearchGrid, SweepJob, run_local
 
-SEED = 2026
-PEOPLE = 2000
+SEED = 7
+WORKERS = 2
+
+
+def cpu_per_taker(job: SweepJob) -> list[float]:
+    """CPU seconds of each taker's references (and any full episode) for every candidate."""
+    out = []
+    for index in range(job.episodes):
+        start = time.process_time()
+        run_person(job, index)
+        out.append(time.process_time() - start)
+    return out
 
 
 def main() -> None:
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 8
+    n = int(sys.argv[1]) if len(sys.argv) > 1 else 20
     torch.set_num_threads(1)
     population = load_population()
     base = load_controller_config(None)
-    candidates = tuple(SearchGrid().candidates())
-    k = len(candidates)
-    workers = default_workers()
-    print(f"sampled takers: {n} (population {population.name!r}, seed {SEED}); {k} candidates")
-
-    episode_cpu_s, sim_s = [], []
-    for index in range(n):
-        scenario = sample_scenario(population, index, SEED)
-        start = time.process_time()
-        summary = run_episode(
-            scenario, EpisodeOptions(controller=base, write=False, progress=False)
+    candidates = tuple(SearchGrid().candidates(base))
+    print(f"{n} takers of seed {SEED}, {len(candidates)} candidates; load {os.getloadavg()}")
+    run_person(SweepJob(population, base, candidates, 1, SEED), 0)  # warm the caches
+    per = {}
+    for name, from_home in (("from home", True), ("from the presentation", False)):
+        job = SweepJob(population, base, candidates, n, SEED, from_home=from_home)
+        cpu = cpu_per_taker(job)
+        per[name] = statistics.fmean(cpu)
+        print(
+            f"{name}: CPU per taker mean {per[name]:.3f} s (median "
+            f"{statistics.median(cpu):.3f}, max {max(cpu):.3f})"
         )
-        episode_cpu_s.append(time.process_time() - start)
-        sim_s.append(float(summary["duration_s"]))
-    per_episode = statistics.median(episode_cpu_s)
-    before = 1.0 / per_episode
-    print(
-        f"before (--exact, one full episode per pair): CPU per episode median "
-        f"{per_episode:.2f} s (simulated {statistics.median(sim_s):.1f} s) = "
-        f"{before:.3f} episodes/s/worker"
-    )
-
+    ratio = per["from home"] / per["from the presentation"]
+    print(f"presentation episodes: {ratio:.2f}x less CPU per taker")
     job = SweepJob(population, base, candidates, n, SEED)
-    person_cpu_s = []
-    sources: collections.Counter[str] = collections.Counter()
-    for index in range(n):
-        start = time.process_time()
-        results = run_person(job, index)
-        person_cpu_s.append(time.process_time() - start)
-        sources.update(r.source for r in results)
-    per_person = statistics.fmean(person_cpu_s)
-    after = k / per_person
-    print(
-        f"after (shared references): CPU per taker, all {k} candidates: mean {per_person:.2f} s "
-        f"(median {statistics.median(person_cpu_s):.2f}, max {max(person_cpu_s):.2f}) = "
-        f"{after:.2f} episodes/s/worker, {after / before:.1f}x"
-    )
-    found = ", ".join(f"{name} {count}" for name, count in sorted(sources.items()))
-    print(f"  how the {n * k} results were found: {found}")
-
     start = time.perf_counter()
-    run_local(job, workers)
+    run_local(job, WORKERS)
     wall = time.perf_counter() - start
-    pool_rate = n * k / wall
     print(
-        f"worker pool: {workers} workers, {n} takers x {k} candidates in {wall:.1f} s wall = "
-        f"{pool_rate:.2f} episodes/s (incl. worker start-up; shared machine)"
+        f"worker pool: {WORKERS} workers, {n} takers in {wall:.1f} s wall "
+        f"({wall / n:.3f} s per taker; load {os.getloadavg()})"
     )
-
-    total = PEOPLE * k
-    print(
-        f"projected, {PEOPLE:,} takers x {k} candidates on {workers} workers: "
-        f"before {total / (before * workers) / 3600:.1f} h; "
-        f"after {total / (after * workers) / 60:.1f} min at the CPU rate, "
-        f"{total / pool_rate / 60:.1f} min at the measured pool rate"
-    )
+    for people in (2000, 10000):
+        for name, cpu in per.items():
+            print(
+                f"projected, {people:,} takers on {WORKERS} quiet cores, {name}: "
+                f"{people * cpu / WORKERS / 60:.1f} min"
+            )
 
 
 if __name__ == "__main__":

@@ -14,10 +14,12 @@ the rest as plain samples, so that it keeps looking everywhere too.
 What it minimises is a continuous **margin** per (candidate, episode)
 (:func:`episode_margin`): one minus how close the candidate's gate came to opening before
 the person's take began (:func:`handover.tune.shared.closeness`, held for the dwell: 1 or
-more where it opened), and, for a release after the take, what the person held by the
-gate's own reading when it opened (the load share, or the pull over ``min_pull_n``, at most
-1). An episode that dropped the object or released before the take has a margin of at most
-0: **unsafe**. Each episode is a presentation episode (handover.tune.presentation) whose
+more where it opened). An episode that dropped the object (the gripper opened while the
+person held none of it) or released before the take has a margin of at most 0: **unsafe**.
+The gate's own reading of what the person held when it opened (the load share, or the pull
+over ``min_pull_n``) is reported beside it (``GateReplay.held_at_release``) but does not
+steer the search: after a take it only measures how fast the gate was.
+Each episode is a presentation episode (handover.tune.presentation) whose
 reference serves every falsified candidate at once (handover.tune.shared), so a budget of N
 episodes evaluates each candidate N times.
 
@@ -86,16 +88,13 @@ def taker_mapping(population: Population, u: np.ndarray, seed: int, index: int) 
 
 
 def episode_margin(result: EpisodeResult, replay: Any | None) -> float:
-    """The margin of one candidate's episode (module docstring): at most 0 when unsafe.
-    ``replay``: the candidate's :class:`handover.tune.shared.GateReplay` with margins, or
-    None (a candidate its own episode served: 0 if unsafe, else 1)."""
+    """The margin of one candidate's episode (module docstring): one minus the gate's
+    highest closeness before the take, at most 0 when unsafe (a drop, or a release before
+    the take). ``replay``: the candidate's :class:`handover.tune.shared.GateReplay` with
+    margins, or None (a candidate its own episode served: 0 if unsafe, else 1)."""
     margin = 1.0
-    if replay is not None:
-        if replay.peak_before_take > -math.inf:
-            margin = 1.0 - replay.peak_before_take
-        held = replay.held_at_release
-        if held is not None and not result.false_release:
-            margin = min(margin, held)
+    if replay is not None and replay.peak_before_take > -math.inf:
+        margin = 1.0 - replay.peak_before_take
     if result.outcome == "dropped" or result.false_release:
         margin = min(margin, 0.0)
     return round(margin, 6)

@@ -179,7 +179,7 @@ def upper95(count: int, n: int) -> float:
     (``beta.ppf(0.95, count + 1, n - count)``; 1 when every trial or none was seen)."""
     if n <= 0 or count >= n:
         return 1.0
-    return round(float(beta.ppf(0.95, count + 1, n - count)), 8)
+    return float(beta.ppf(0.95, count + 1, n - count))
 
 
 def _rate(count: int, n: int) -> float:

@@ -93,17 +93,20 @@ def _one_worker_results(root: Path) -> list[EpisodeResult]:
 def test_tuner_picks_the_clearly_better_setting(tuned: tuple[Path, dict, str]) -> None:
     root, payload, err = tuned
     assert payload["episodes"] == EPISODES
-    assert set(payload) == {"candidates", "recommended", "current", "episodes"}
+    assert set(payload) == {"candidates", "recommended", "current", "episodes", "elapsed_s"}
+    assert payload["elapsed_s"] > 0.0
     good, bad = payload["candidates"]
     assert payload["current"] == good  # the shipped controller.toml's gate, measured too
     keys = {"thresholds", "drop_rate", "false_release_rate", "kept_rate"}
+    keys |= {"drop_rate_upper95", "false_release_rate_upper95"}
     keys |= {"latency_p50_s", "latency_p95_s", "tug_p50_s"}
     assert set(good) == set(bad) == keys
+    assert good["drop_rate_upper95"] > good["drop_rate"] == 0.0  # 3 takers bound little
     assert bad["kept_rate"] == 1.0  # nobody holds on that long
     assert good["kept_rate"] == 0.0 and good["drop_rate"] == 0.0
     assert good["false_release_rate"] == 0.0
     assert 0.0 < good["latency_p50_s"] <= good["latency_p95_s"] < good["tug_p50_s"] + 1.0
-    assert payload["recommended"] == good
+    assert payload["recommended"] == {**good, "safe": True}
     # The recommended thresholds, as a controller configuration the demo loads.
     config = load_dataclass(ControllerConfig, root / "out" / "controller.toml")
     assert config.gate.min_load_share == good["thresholds"]["min_load_share"]
@@ -158,7 +161,9 @@ def test_exact_mode_gives_the_same_sweep(tuned: tuple[Path, dict, str]) -> None:
         code = main(argv)
     assert code == 0, err.getvalue()
     assert "each its own episode" in err.getvalue()
-    assert json.loads(out.getvalue()) == payload  # one full episode per pair: same figures
+    exact_payload = json.loads(out.getvalue())
+    exact_payload.pop("elapsed_s")  # the wall time is the one figure allowed to differ
+    assert exact_payload == {k: v for k, v in payload.items() if k != "elapsed_s"}
     fast = sorted(p.relative_to(root / "out") for p in (root / "out" / "failures").rglob("*"))
     exact = sorted(p.relative_to(root / "exact") for p in (root / "exact" / "failures").rglob("*"))
     assert fast == exact

@@ -92,7 +92,8 @@ def plot_pareto(
     n = max(1, metrics[0].episodes)
     plotted = [i for i, m in enumerate(metrics) if m.latency_p50_s is not None]
     kept = [metrics[i].kept_rate * 100 for i in plotted]
-    norm = Normalize(vmin=min(kept, default=0.0), vmax=max(max(kept, default=1.0), 1e-6))
+    low = min(kept, default=0.0)
+    norm = Normalize(vmin=low, vmax=max(max(kept, default=0.0), low + 0.1))
     cmap = colormaps["viridis"]
     spots: dict[tuple[float, float], list[int]] = {}
     for i in plotted:
@@ -171,8 +172,11 @@ def _place_labels(
         names = [f"c{i:02d}" + (f" ({named[i]})" if i in named else "") for i in members]
         text = "\n".join(", ".join(names[j : j + 3]) for j in range(0, len(names), 3))
         bold = any(i in named for i in members)
-        for step in range(40):
-            dy = (step + 1) // 2 * 11 * (1 if step % 2 == 0 else -1)
+        for step in range(41):
+            # 0, then up and down in turns: +1, -2, +2, -3, +3, ... steps of 11 points (a
+            # label above its point, or entirely below it).
+            k = (step + 1) // 2
+            dy = 0 if step == 0 else (11 * k if step % 2 else -11 * (k + 1))
             label = ax.annotate(
                 text,
                 (x, y),
@@ -181,12 +185,23 @@ def _place_labels(
                 fontsize=7,
                 fontweight="bold" if bold else "normal",
                 va="bottom",
-                arrowprops={"arrowstyle": "-", "color": "grey", "lw": 0.5} if dy else None,
             )
             box = label.get_window_extent(renderer).expanded(1.05, 1.15)
             hits_label = any(box.overlaps(other) for other in placed)
             hits_point = any(box.contains(px, py) for px, py in points)
             if not hits_label and not hits_point:
                 placed.append(box)
+                if dy:  # a leader line back to the point (after the box: it is not text)
+                    label.remove()
+                    ax.annotate(
+                        text,
+                        (x, y),
+                        textcoords="offset points",
+                        xytext=(6, 4 + dy),
+                        fontsize=7,
+                        fontweight="bold" if bold else "normal",
+                        va="bottom",
+                        arrowprops={"arrowstyle": "-", "color": "grey", "lw": 0.5},
+                    )
                 break
             label.remove()

@@ -6,8 +6,9 @@ Samples takers of the shipped population (seed 7) and runs, in this process, for
 (``--from-home``) and on its presentation episode (the default), measuring CPU time
 (``time.process_time``: the figure a loaded machine changes least), then the default way
 through the sweep's two-worker pool (wall time, on whatever else the machine runs). Projects
-the wall time of 2,000 and 10,000 takers on two quiet cores from the CPU per taker, and
-prints the load average beside it. Usage: ``python benchmarks/bench_tune.py [N]``.
+the wall time of 2,000 and 10,000 takers on two cores at this run's CPU per taker (a loaded
+machine inflates it: on a quiet one a taker from home costs about 0.67 s), and prints the
+load average beside it. Usage: ``python benchmarks/bench_tune.py [N]``.
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ def main() -> None:
     for people in (2000, 10000):
         for name, cpu in per.items():
             print(
-                f"projected, {people:,} takers on {WORKERS} quiet cores, {name}: "
+                f"projected, {people:,} takers on {WORKERS} cores at this CPU per taker, {name}: "
                 f"{people * cpu / WORKERS / 60:.1f} min"
             )
 

@@ -24,8 +24,8 @@ if TYPE_CHECKING:
     from handover.tune.run import TuningResult
 
 NAME = "tune"
-#: Episodes the falsifier runs without --budget (about 7 minutes on two quiet cores).
-DEFAULT_BUDGET = 1200
+#: Episodes the falsifier runs without --budget (about 9 minutes on two quiet cores).
+DEFAULT_BUDGET = 2400
 HELP = "tune the release thresholds over a population of simulated takers"
 
 

@@ -147,8 +147,12 @@ def test_ray_missing_is_one_clear_line(tmp_path: Path, capsys: pytest.CaptureFix
 def test_default_grid_and_shipped_population_load() -> None:
     grid = SearchGrid()
     candidates = grid.candidates()
-    sizes = [len(getattr(grid, name)) for name in GRID_FIELDS]
+    sizes = [len(getattr(grid, name)) or 1 for name in GRID_FIELDS]  # empty: the config's
     assert len(candidates) == len(set(candidates)) == math.prod(sizes) == 32
+    shipped = ControllerConfig().gate
+    assert {(c.fast_rise_n, c.fast_window_s) for c in candidates} == {
+        (shipped.fast_rise_n, shipped.fast_window_s)
+    }
     assert {c.min_lift_n for c in candidates} == set(grid.min_lift_n)
     assert all(c.apply(ControllerConfig()).gate.min_lift_n == c.min_lift_n for c in candidates)
     assert load_population(SIM_CONFIGS / "takers.toml") == POPULATION

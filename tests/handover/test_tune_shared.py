@@ -102,6 +102,62 @@ def test_shared_references_match_full_episodes(job: SweepJob) -> None:
     assert {"shared", "reference"} <= long_grace
 
 
+#: Lifters of light-to-medium objects whose rise the fast take reads, with the fast take's
+#: rise and window swept: the reference records the rise over 30 ms and rebuilds 50 ms's.
+FAST_TAKE_POPULATION = """
+name = "lifters"
+[episode]
+release_window_s = 1.5
+[timing]
+reach_s = { low = 0.4, high = 0.6 }
+[payload]
+mass_kg = { low = 0.2, high = 0.6 }
+[first]
+p_tap = 0.0
+p_touch = 0.0
+p_slip = 0.0
+[grab]
+p_regrab = 0.0
+[take]
+delay_s = { low = 0.2, high = 0.4 }
+p_pull = 0.0
+p_pull_and_load = 0.0
+rise_s = { low = 0.3, high = 0.6 }
+[leave]
+p_no_show = 0.0
+[bump]
+p_bump = 0.0
+"""
+FAST_TAKE_GRID = """
+min_lift_n = [3.0]
+fast_rise_n = [0.3, 0.62]
+fast_window_s = [0.03, 0.05]
+"""
+
+
+def test_shared_references_match_full_episodes_with_the_fast_take_swept(
+    tmp_path: pytest.TempPathFactory,
+) -> None:
+    from pathlib import Path
+
+    root = Path(str(tmp_path))
+    (root / "lifters.toml").write_text(FAST_TAKE_POPULATION)
+    (root / "grid.toml").write_text(FAST_TAKE_GRID)
+    base = load_controller_config(None)
+    candidates = tuple(load_grid(root / "grid.toml", base).candidates(base))
+    assert {(t.fast_rise_n, t.fast_window_s) for t in candidates} == {
+        (0.3, 0.03), (0.3, 0.05), (0.62, 0.03), (0.62, 0.05)
+    }  # fmt: skip
+    job = SweepJob(load_population(root / "lifters.toml"), base, candidates, 3, 4)
+    fast = [r for i in range(3) for r in run_unit(job, (None, i))]
+    full = [run_task(job, r.candidate, r.index) for r in fast]
+    assert fast == full
+    assert all(r.source != "episode" for r in fast)  # every one served by the reference
+    # The window and the rise change when the gate opens: the sweep tells them apart.
+    latencies = {(r.candidate, r.release_latency_s) for r in fast if r.index == 0}
+    assert len({lat for _, lat in latencies}) > 1
+
+
 def test_exact_mode_runs_one_episode_per_pair(job: SweepJob) -> None:
     exact = SweepJob(job.population, job.base_config, job.candidates, 2, SEED, exact=True)
     assert exact.units() == exact.tasks()

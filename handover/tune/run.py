@@ -329,7 +329,7 @@ class Falsified:
             "An adaptive search (cross-entropy method) within the population's ranges for "
             "takers the candidate drops an object for or releases before they take it, "
             "guided by each episode's margin (1 minus how close the gate came to opening "
-            "before the take; what the person held when it opened; at most 0: unsafe).",
+            "before the take, held for the dwell; at most 0: unsafe).",
             "",
             "| # | episodes | worst margin | worst taker | unsafe found |",
             "| --- | --- | --- | --- | --- |",

@@ -26,6 +26,10 @@ COMMANDS: tuple[str, ...] = (
     "classify",
     "replay",
     "tune",
+    "view",
+    "ur_emulator",
+    "check_robot",
+    "bench",
 )
 
 

@@ -76,12 +76,15 @@ def drive(
     recorder: Any = None,
     progress: Progress | None = None,
     observer: CycleObserver | None = None,
+    viewer: Any = None,
 ) -> None:
     """Zero the sensor at rest, then run the loop until the controller is done (plus a short
     tail for the log) or ``time_limit_s``, or until ``observer`` asks to stop. The same for
-    the simulated and the real arm. The loop runs in :func:`frozen_heap`."""
+    the simulated and the real arm. The loop runs in :func:`frozen_heap`. ``viewer``: the
+    live viewer's feed, handed every cycle's record after the recorder
+    (:attr:`handover.episode.EpisodeOptions.viewer`)."""
     with frozen_heap():
-        _drive(loop, clock, time_limit_s, tracker, world, recorder, progress, observer)
+        _drive(loop, clock, time_limit_s, tracker, world, recorder, progress, observer, viewer)
 
 
 def _drive(
@@ -93,6 +96,7 @@ def _drive(
     recorder: Any,
     progress: Progress | None,
     observer: CycleObserver | None,
+    viewer: Any = None,
 ) -> None:
     backend = loop.backend
     for _ in range(ZERO_CYCLES):
@@ -102,20 +106,33 @@ def _drive(
         backend.sync()
         clock.wait()
     loop.zero_sensor()
+    if loop.maps_route:  # learned at start-up, nothing held
+        for record in loop.map_route():
+            if recorder is not None:
+                recorder.write(record)
+            backend.sync()
+            clock.wait()
     truth = world.truth if world is not None else None
     tail = -1
     overrun = False
     overruns_before = clock.overruns
+    probe = loop.probe
     for _ in range(int(round(time_limit_s / backend.period_s))):
         record = loop.cycle(cycle_overrun=overrun, truth=truth)
         if world is not None:
             world.after_cycle(record)
+        if probe is not None:
+            probe.mark("world")  # the simulated world's time: not the controller's
         outputs = loop.last_outputs
         tracker.update(record, outputs.state if outputs is not None else "")
         if progress is not None:
             progress.update(record, tracker.final_state, loop)
         if recorder is not None:
             recorder.write(record)
+        if probe is not None:
+            probe.mark("record")  # the summary's facts and the log: the cycle's own work
+        if viewer is not None:
+            viewer.write(record)
         if observer is not None and outputs is not None and observer(record, outputs):
             break
         backend.sync()

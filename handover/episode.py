@@ -36,17 +36,15 @@ from handover.config import SIM_CONFIGS, load_dataclass
 from handover.drive import CycleObserver, drive
 from handover.episode_files import finish_outputs, make_out_dir, open_recorder
 from handover.episode_tracker import EpisodeTracker
-from handover.loop import Compensator, HandoverLoop, rotation_from_rpy
+from handover.loop import Compensator, CycleProbe, HandoverLoop, rotation_from_rpy
 from handover.progress import Progress
-from handover.world.person import SimulatedPerson
-from handover.world.scenario import Scenario, away_from_robot
-from handover.world.sim_params import load_sim_params
-from handover.world.sim_world import FaultSchedule, SimWorld, episode_rngs, payload_truth
+from handover.world.scenario import Scenario
+from handover.world.sim_world import build_sim_world
 from perception.detector import GestureDetector
 from robot.backend import Backend
+from robot.compensation import CompensationSettings
 from robot.ik import solve_ik
 from robot.model import ROBOTIQ_2F85, InertialParams, UR5eModel
-from robot.sim.backend import SimUR5e
 from robot.trajectory import MotionLimits
 
 #: Where the object is picked and the arm retreats to: flange position, base frame [m].
@@ -70,6 +68,24 @@ class EpisodeOptions:
     #: and the controller's outputs; returning True ends the episode there (the tuner's
     #: shared reference episodes). It only reads: the episode up to the stop is unchanged.
     observer: CycleObserver | None = field(default=None, repr=False, compare=False)
+    #: Handed every cycle's record after the recorder (``write(record)``): the live viewer's
+    #: feed (``handover.view.feed.ViewerFeed``), which never blocks and sends nothing back.
+    #: The caller owns it (closes it after the episode).
+    viewer: Any = field(default=None, repr=False, compare=False)
+
+    #: Times the loop's stages (``handover bench``); None: the loop measures its total only.
+    probe: CycleProbe | None = field(default=None, repr=False, compare=False)
+
+
+def home_configuration(
+    model: UR5eModel,
+    rotation_base: np.ndarray,
+    home_position_m: tuple[float, float, float] = HOME_POSITION_M,
+) -> np.ndarray:
+    """The joint configuration [rad] that puts the flange at ``home_position_m`` (base frame,
+    default :data:`HOME_POSITION_M`) with the orientation ``rotation_base`` (3x3, base frame),
+    elbow up."""
+    return solve_ik(model, pin.SE3(rotation_base, np.array(home_position_m)), HOME_SEED_RAD)
 
 
 def load_controller_config(path: Path | None) -> ControllerConfig:
@@ -81,19 +97,19 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
     """Run ``scenario`` and return its summary (the ``summary.json`` keys)."""
     options = options or EpisodeOptions()
     config = options.controller or load_controller_config(options.config_path)
-    params = load_sim_params(overrides=scenario.sensor)
-    sim_rng, person_rng = episode_rngs(scenario)
-
     model = UR5eModel(tool=ROBOTIQ_2F85)
     rotation = rotation_from_rpy(scenario.handover.orientation_rpy)
     home = pick_position(scenario)
-    q_home = solve_ik(model, pin.SE3(rotation, np.array(home)), HOME_SEED_RAD)
-    sim = SimUR5e(params, payload_truth(scenario), sim_rng, q_home)
-    away = away_from_robot(scenario.handover.position_m, "handover.position_m")
-    person = SimulatedPerson(scenario.taker, person_rng, scenario.payload.mass_kg, away)
-    world = SimWorld(sim, model, person, FaultSchedule(scenario.faults))
+    world = build_sim_world(scenario, model, home_configuration(model, rotation, home))
+    sim = world.sim
     loop = build_loop(
-        sim, model, config, scenario.handover.position_m, rotation, home_position_m=home
+        sim,
+        model,
+        config,
+        scenario.handover.position_m,
+        rotation,
+        home_position_m=home,
+        probe=options.probe,
     )
     out_dir = make_out_dir(options.out_dir, scenario.name) if options.write else None
     recorder = open_recorder(out_dir)
@@ -111,6 +127,7 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
             recorder,
             progress,
             options.observer,
+            options.viewer,
         )
         wall_s = time.perf_counter() - wall_start
         summary = tracker.summary(loop, sim.steps * sim.period_s, wall_s)
@@ -120,6 +137,8 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
         t_presented = world.phase_start.get("present")
         summary["t_presented"] = None if t_presented is None else round(t_presented, 4)
         summary["faults_injected"] = world.faults.injected
+        if options.realtime:  # paced by the wall clock: its overruns and slack
+            summary["clock"] = clock.stats().as_dict()
         summary["out_dir"] = str(out_dir) if out_dir is not None else None
         if recorder is not None:
             recorder.write_metadata(
@@ -163,8 +182,13 @@ def build_loop(
     tool: InertialParams = ROBOTIQ_2F85,
     home_position_m: tuple[float, float, float] = HOME_POSITION_M,
     compensator: Compensator | None = None,
+    compensation: CompensationSettings | None = None,
+    probe: CycleProbe | None = None,
 ) -> HandoverLoop:
     """The controller stack (controller, shipped detector, Ruckig limits) on ``backend``.
+    ``compensator``: where the contact wrench comes from (default: the wrist compensation
+    with ``compensation``'s settings; its start-up route map runs from home to the handover
+    pose).
 
     The detector's network runs in numpy, on one thread (torch, if something else imported
     it, is held to one thread too): for a window this small, more threads only add
@@ -192,4 +216,7 @@ def build_loop(
         rotation,
         limits,
         compensator=compensator,
+        compensation=compensation,
+        route_m=(home_position_m, handover_position_m),
+        probe=probe,
     )

@@ -149,16 +149,31 @@ def test_a_cycle_runs_its_stages_in_the_documented_order(model: UR5eModel) -> No
     calls: list[str] = []
     spy(arm, "read", calls)
     for stage in (
+        "_apply_sensing_requests",
         "_compensate",
         "_estimate_load",
         "_detect",
         "_decide",
-        "_apply_sensing_requests",
         "_move",
         "_command",
         "_record",
     ):
         spy(loop, stage, calls)
+    loop.cycle()
+    # The transport's decision asked for the object's load: applied before this reading.
+    assert calls == [
+        "read",
+        "_apply_sensing_requests",
+        "_compensate",
+        "_estimate_load",
+        "_detect",
+        "_decide",
+        "_move",
+        "_command",
+        "_record",
+    ]
+    arm.sync()
+    calls.clear()
     loop.cycle()
     assert calls == [
         "read",
@@ -166,7 +181,6 @@ def test_a_cycle_runs_its_stages_in_the_documented_order(model: UR5eModel) -> No
         "_estimate_load",
         "_detect",
         "_decide",
-        "_apply_sensing_requests",
         "_move",
         "_command",
         "_record",
@@ -224,11 +238,12 @@ def test_the_objects_load_is_modelled_from_the_cycle_after_the_decision(model: U
         if record.chart_state is ChartState.TRANSPORT:
             break
     assert loop.last_outputs is not None and loop.last_outputs.load_changed == "with_object"
-    # Compensated under the gripper alone up to the decision, then with the object.
-    assert loads[-2] == pytest.approx(ROBOTIQ_2F85.mass_kg)
-    assert loads[-1] == pytest.approx(ROBOTIQ_2F85.mass_kg + 0.5, abs=0.02)
-    assert loop.grasp is not None and loop.grasp.mass_kg == pytest.approx(0.5, abs=0.02)
+    # Compensated under the gripper alone up to the decision, then with the object: the
+    # request is applied before the next reading (not on the cycle that changed state).
+    assert loads[-1] == pytest.approx(ROBOTIQ_2F85.mass_kg)
     nxt = run(loop, arm, 1)[0]
+    assert compensator.load.mass_kg == pytest.approx(ROBOTIQ_2F85.mass_kg + 0.5, abs=0.02)
+    assert loop.grasp is not None and loop.grasp.mass_kg == pytest.approx(0.5, abs=0.02)
     assert np.linalg.norm(nxt.force_contact_base_n) < 0.3  # the carried object is no contact
 
 
@@ -297,3 +312,45 @@ def test_a_refused_trajectory_faults_in_the_same_cycle(model: UR5eModel) -> None
     assert loop.last_outputs.fault_reason == "motion: ruckig failed with Result.Error"
     np.testing.assert_array_equal(arm.joint_commands[-1], held_q)  # the last command stands
     np.testing.assert_array_equal(record.q_cmd_rad, held_q)
+
+
+def test_a_stop_request_brakes_the_arm_to_rest_and_keeps_the_object(model: UR5eModel) -> None:
+    loop, arm = make_loop(model)
+    run_until(loop, arm, ChartState.TRANSPORT)
+    run(loop, arm, 200)  # moving towards the handover pose
+    loop.request_stop("protective stop")
+    record = run(loop, arm, 1)[0]
+    assert record.chart_state is ChartState.STOPPED
+    assert loop.last_outputs is not None and loop.last_outputs.stop_reason == "protective stop"
+    records = run(loop, arm, 750)  # 1.5 s: braking from the motion's speed
+    commands = arm.joint_commands
+    steps = [float(np.abs(b - a).max()) for a, b in zip(commands, commands[1:], strict=False)]
+    braking = steps[-751:]
+    assert braking[0] > 0.0 and braking[-1] == 0.0  # a Ruckig stop: it slows, then holds
+    assert all(r.gripper_cmd_closed for r in records)
+    assert [closed for _, closed in arm.gripper_commands] == [True]  # never opened
+    assert loop.trajectory.done and loop.trajectory.goal_rad is None
+    assert loop.controller.state is ChartState.STOPPED
+
+
+def test_one_late_cycle_is_ridden_out_two_in_a_row_stop(model: UR5eModel) -> None:
+    loop, arm = make_loop(model)
+    run_until(loop, arm, ChartState.TRANSPORT)
+    run(loop, arm, 50)
+    for _ in range(3):
+        record = loop.cycle(cycle_overrun=True)
+        arm.sync()
+        assert record.chart_state is None and loop.controller.state is ChartState.TRANSPORT
+        run(loop, arm, 1)
+    # Ridden out: the trajectory goes on one sample per cycle, no jump after a late one.
+    commands = arm.joint_commands[-8:]
+    steps = [float(np.abs(b - a).max()) for a, b in zip(commands, commands[1:], strict=False)]
+    assert min(steps) > 0.0  # still moving
+    assert max(abs(b - a) for a, b in zip(steps, steps[1:], strict=False)) < 0.1 * min(steps)
+    loop.cycle(cycle_overrun=True)
+    arm.sync()
+    record = loop.cycle(cycle_overrun=True)
+    arm.sync()
+    assert record.chart_state is ChartState.STOPPED and record.gripper_cmd_closed
+    assert loop.last_outputs is not None
+    assert loop.last_outputs.stop_reason == "overrun: 2 late cycles in a row"

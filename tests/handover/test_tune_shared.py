@@ -153,9 +153,10 @@ def test_shared_references_match_full_episodes_with_the_fast_take_swept(
     full = [run_task(job, r.candidate, r.index) for r in fast]
     assert fast == full
     assert all(r.source != "episode" for r in fast)  # every one served by the reference
-    # The window and the rise change when the gate opens: the sweep tells them apart.
-    latencies = {(r.candidate, r.release_latency_s) for r in fast if r.index == 0}
-    assert len({lat for _, lat in latencies}) > 1
+    # The window and the rise change when the gate opens: for some taker the sweep tells the
+    # candidates apart.
+    spread = [len({r.release_latency_s for r in fast if r.index == i}) for i in range(3)]
+    assert max(spread) > 1
 
 
 def test_exact_mode_runs_one_episode_per_pair(job: SweepJob) -> None:

@@ -172,6 +172,27 @@ def gate_step(
     return _verdict(state, share_ok, pull_ok, thresholds)
 
 
+def gate_step_releases(
+    dwell: DwellTracker,
+    t_s: float,
+    grab_held: bool,
+    load_share: float,
+    lift_n: float,
+    pull_n: float,
+    lift_rise_n: float,
+    thresholds: GateThresholds,
+) -> bool:
+    """:func:`gate_step`'s ``release`` alone, without building the inputs and the verdict:
+    the same condition, the same dwell step, the same comparison (the tuner replays the gate
+    of every candidate on every cycle of its reference episodes and needs only this)."""
+    condition = grab_held and (
+        _load_ok(load_share, lift_n, pull_n, lift_rise_n, thresholds)
+        or pull_n >= thresholds.min_pull_n
+    )
+    held_s = dwell.update(t_s, condition)
+    return condition and held_s >= thresholds.dwell_s - DWELL_SLACK_S
+
+
 def _known_mass(expected_mass_kg: float | None) -> TypeGuard[float]:
     """True for a payload mass [kg] the gate can weigh against: finite and positive."""
     return expected_mass_kg is not None and math.isfinite(expected_mass_kg) and expected_mass_kg > 0

@@ -4,7 +4,8 @@ what sweeps of 2,000 and 10,000 takers cost.
 Samples takers of the shipped population (seed 7) and runs, in this process, for the default
 32 candidates: :func:`handover.tune.shared.run_person` on each taker's episode from home
 (``--from-home``) and on its presentation episode (the default), measuring CPU time
-(``time.process_time``: the figure a loaded machine changes least), then the default way
+(``os.times``, the process and the forked references it reaped: the figure a loaded
+machine changes least), then the default way
 through the sweep's two-worker pool (wall time, on whatever else the machine runs). Projects
 the wall time of 2,000 and 10,000 takers on two cores at this run's CPU per taker (a loaded
 machine inflates it: on a quiet one a taker from home costs about 0.67 s), and prints the
@@ -29,13 +30,19 @@ SEED = 7
 WORKERS = 2
 
 
+def cpu_s() -> float:
+    """This process's CPU seconds and its reaped children's (the forked references)."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def cpu_per_taker(job: SweepJob) -> list[float]:
     """CPU seconds of each taker's references (and any full episode) for every candidate."""
     out = []
     for index in range(job.episodes):
-        start = time.process_time()
+        start = cpu_s()
         run_person(job, index)
-        out.append(time.process_time() - start)
+        out.append(cpu_s() - start)
     return out
 
 

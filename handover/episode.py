@@ -22,6 +22,7 @@ import dataclasses
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -75,6 +76,10 @@ class EpisodeOptions:
 
     #: Times the loop's stages (``handover bench``); None: the loop measures its total only.
     probe: CycleProbe | None = field(default=None, repr=False, compare=False)
+    #: Handed the episode's loop once it is built, before the first cycle: the tuner's
+    #: reference episodes fork the episode in the observer (handover.tune.shared) and reach
+    #: the controller of the fork through it. Nothing else changes.
+    on_loop: Callable[[HandoverLoop], None] | None = field(default=None, repr=False, compare=False)
 
 
 def home_configuration(
@@ -111,6 +116,8 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
         home_position_m=home,
         probe=options.probe,
     )
+    if options.on_loop is not None:
+        options.on_loop(loop)
     out_dir = make_out_dir(options.out_dir, scenario.name) if options.write else None
     recorder = open_recorder(out_dir)
     progress = Progress(options.stream if options.progress else None, scenario.name)

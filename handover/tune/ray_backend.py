@@ -29,6 +29,9 @@ def require_ray() -> ModuleType:
 
 
 def _ray_task(job: SweepJob, candidate: int | None, index: int) -> list[EpisodeResult]:
+    from handover.tune import shared
+
+    shared.FORK_REFERENCES = False  # a Ray worker's threads: no os.fork in it
     return run_unit(job, (candidate, index))
 
 

@@ -9,7 +9,8 @@ value the tuner runs ONE reference episode whose gate can never release
 inputs (grab held, load share, lift, pull, the lift's rise) and the person's ground truth,
 and replays every candidate's gate over those cycles exactly as the controller evaluates it
 (:class:`GateReplay`: the condition for its thresholds, the dwell with its resets on
-entering ``engaged``: :func:`behaviors.release_gate.gate_step`, as the controller steps it).
+entering ``engaged``: :func:`behaviors.release_gate.gate_step`, as the controller steps it;
+:func:`~behaviors.release_gate.gate_step_releases`, its verdict's ``release`` alone).
 
 A candidate's first release cycle ``r`` decides the rest:
 
@@ -26,10 +27,11 @@ A candidate's first release cycle ``r`` decides the rest:
 
 A candidate with another grace value follows the reference until a grab lapse that its own
 grace would end differently (:class:`GraceWatch` finds that cycle). If it releases before
-that cycle it is served here; otherwise it needs the reference of its own grace value. Any
-case not covered (the reference's chart leaving those states while the gripper opens, a
-reference stopped before a candidate's opening, an opening after the episode's time limit)
-runs the candidate's full episode instead.
+that cycle it is served here; otherwise it needs the reference of its own grace value: with
+two grace values forked from this one at a lapse's first cycle (:class:`ReferenceFork`),
+else run from the start. Any case not covered (the reference's chart leaving those states
+while the gripper opens, a reference stopped before a candidate's opening, an opening after
+the episode's time limit) runs the candidate's full episode instead.
 The one premise: after the fingers opened, nothing changes the verdict (the object has left;
 the fault rules, which "win" in the verdict, are not tripped by the arm retreating without
 it). tests/handover/test_tune_shared.py checks the whole against full episodes.
@@ -37,14 +39,19 @@ it). tests/handover/test_tune_shared.py checks the whole against full episodes.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import pickle
+import signal
 from dataclasses import asdict, dataclass, replace
-from typing import Any
+from typing import Any, NoReturn
 
+from behaviors.chart import Deadline
 from behaviors.config import ControllerConfig, GateThresholds
 from behaviors.controller import ControllerOutputs
 from behaviors.gate_trackers import DwellTracker
-from behaviors.release_gate import DWELL_SLACK_S, gate_step, pushed
+from behaviors.release_gate import DWELL_SLACK_S, gate_step_releases, pushed
 from behaviors.states import HANDLING, ChartState
 from handover.record.cycle import CycleRecord
 from handover.tune.sweep import EpisodeResult, SweepJob, run_task
@@ -220,10 +227,12 @@ class GateReplay:
         if gate is None:
             return False
         grab, share, lift, pull, rise = gate
-        verdict = gate_step(self._dwell, t_s, grab, share, lift, pull, rise, self.thresholds)
+        released = gate_step_releases(
+            self._dwell, t_s, grab, share, lift, pull, rise, self.thresholds
+        )
         if self._margin:
             self._track(t_s, gate, before_take)
-        if verdict.release:
+        if released:
             self.release_k = k
             if self._margin:
                 held = max(share, pull / self.thresholds.min_pull_n)
@@ -309,6 +318,20 @@ class GraceWatch:
         elif fires:
             self._entry_t = None
 
+    @property
+    def in_lapse(self) -> bool:
+        """The reference is in a grab lapse both charts are still in."""
+        return self._entry_t is not None
+
+    @property
+    def entered_k(self) -> int:
+        """The cycle of the last lapse's entry (-1: none yet)."""
+        return self._entry_k
+
+    def enter(self, k: int, t_s: float) -> None:
+        """Start watching from inside a lapse entered on cycle ``k`` at ``t_s`` [s]."""
+        self._entry_t, self._entry_k = t_s, k
+
 
 @dataclass(frozen=True)
 class Served:
@@ -340,6 +363,7 @@ class ReferenceRun:
         n_cycles: int,
         reference_window_s: float | None = None,
         margin: bool = False,
+        fork_grace_s: float | None = None,
     ) -> None:
         self.grace_s = reference_grace_s
         self.n_cycles = n_cycles  # the episode's control cycles at most (its time limit)
@@ -371,6 +395,12 @@ class ReferenceRun:
         self.stopped_early = False
         self.final: ControllerOutputs | None = None
         self._horizon_k = -1  # the last cycle a released candidate's opening needs
+        self.fork = ReferenceFork(self, fork_grace_s) if fork_grace_s is not None else None
+
+    def bind(self, loop: Any) -> None:
+        """The episode's loop (``EpisodeOptions.on_loop``): the fork reaches its controller."""
+        if self.fork is not None:
+            self.fork.loop = loop
 
     def __call__(self, record: CycleRecord, outputs: ControllerOutputs) -> bool:
         k = len(self.t_s)
@@ -410,6 +440,7 @@ class ReferenceRun:
                 for window, rise in self.rises.items():
                     rises[window] = rise.feed(t, lift, recorded)
             before_take = take_start is None or t < take_start
+            released = False
             for replay in self._live:
                 given = inputs
                 if given is not None and rises:
@@ -417,9 +448,14 @@ class ReferenceRun:
                     if w in rises:
                         given = (*given[:4], rises[w])
                 if replay.feed(k, t, entered, given, before_take):
+                    released = True
                     self._horizon_k = max(self._horizon_k, self.open_k(k) - 1)
-            self._live = [r for r in self._live if r.release_k is None]
+            if released:
+                self._live = [r for r in self._live if r.release_k is None]
         self.final = outputs
+        fork = self.fork
+        if fork is not None and fork.after_cycle(k, t, sent, state):
+            return True  # a fork whose lapse ended as the parent's: nothing to learn
         if outputs.done:
             return True  # the tail after the final state changes nothing the tuner keeps
         if k >= self._horizon_k and all(
@@ -477,6 +513,155 @@ class ReferenceRun:
         )
 
 
+#: Fork a reference episode at a grab lapse for the other grace value instead of running
+#: that grace's reference from the start (:class:`ReferenceFork`). The Ray backend turns it
+#: off in its workers (a process with Ray's threads is not forked).
+FORK_REFERENCES = hasattr(os, "fork")
+
+
+@dataclass(frozen=True)
+class ForkResult:
+    """What a forked reference hands its parent: every candidate's result from it (None:
+    not determined there) and the gate replays behind them."""
+
+    served: dict[int, Served | None]
+    replays: dict[int, GateReplay]
+
+
+class ReferenceFork:
+    """The reference of a second grace value, forked from the running reference (``os.fork``).
+
+    The two references are the same episode until a grab lapse that the two grace values end
+    differently (:class:`GraceWatch`), and the grace acts only through the deadline the chart
+    arms on entering ``grab_lapsed`` (``now + grace_s``). So on the cycle a lapse begins the
+    parent forks: the child re-arms that deadline and sets its configuration's grace to
+    ``other_grace_s``, which makes it, from that cycle on, the episode the other grace's
+    reference would be, and replays the candidates on as that reference. If the lapse ends
+    the same way for both, the child stops at once; otherwise it runs to its own end and
+    hands its results to the parent through a pipe (:meth:`finish_child`). The parent waits
+    for its children only after its own episode (:meth:`collect`): it keeps the result of the
+    one that ran on, and its own episode is the same with or without the forks.
+    """
+
+    def __init__(self, run: ReferenceRun, other_grace_s: float) -> None:
+        self.run = run
+        self.other_grace_s = other_grace_s
+        self.loop: Any = None  # the episode's HandoverLoop (ReferenceRun.bind)
+        self.children: list[tuple[int, int]] = []  # (pid, the pipe's read end)
+        self.is_child = False
+        self.useless = False  # a child whose lapse ended as the parent's
+        self.result: ForkResult | None = None  # the parent's, from the child that ran on
+        self._write_fd = -1
+        self._parent_watch: GraceWatch | None = None  # a child's watch on the parent's grace
+
+    def after_cycle(self, k: int, t_s: float, sent: tuple[str, ...], state: ChartState) -> bool:
+        """After cycle ``k``'s replays: fork on a lapse's first cycle (parent); True when the
+        episode can stop (a child whose lapse ended as the parent's)."""
+        if self.is_child:
+            watch = self._parent_watch
+            if watch is not None and watch.diverged_k is None and not watch.in_lapse:
+                self.useless = True
+                return True
+            return False
+        if "grab_ended" not in sent or state is not ChartState.GRAB_LAPSED or self.loop is None:
+            return False
+        watch = self.run.watches.get(self.other_grace_s)
+        if watch is None or watch.diverged_k is not None or watch.entered_k != k:
+            return False
+        chart = self.loop.controller.chart
+        deadline = chart.deadline
+        if (
+            not watch.in_lapse
+            or deadline is None
+            or deadline.state is not ChartState.GRAB_LAPSED
+            or deadline.event != "grace_elapsed"
+            or deadline.t_s != chart.now_s + self.run.grace_s
+        ):
+            return False  # not the lapse the watch saw begin: no fork (the sequential way)
+        self._fork(k, t_s, chart)
+        return False
+
+    def _fork(self, k: int, t_s: float, chart: Any) -> None:
+        try:
+            read_fd, write_fd = os.pipe()
+        except OSError:
+            return
+        try:
+            pid = os.fork()
+        except OSError:
+            os.close(read_fd)
+            os.close(write_fd)
+            return
+        if pid:
+            os.close(write_fd)
+            self.children.append((pid, read_fd))
+            return
+        os.close(read_fd)
+        for _, fd in self.children:  # the earlier children are the parent's
+            os.close(fd)
+        self.children = []
+        self.is_child = True
+        self._write_fd = write_fd
+        run, grace = self.run, self.other_grace_s
+        parent_grace = run.grace_s
+        run.grace_s = grace
+        parent_watch = GraceWatch(parent_grace, grace)
+        parent_watch.enter(k, t_s)
+        run.watches = {grace: GraceWatch(grace, grace), parent_grace: parent_watch}
+        run._watching = [parent_watch]
+        self._parent_watch = parent_watch
+        config = chart.config
+        config = replace(config, gestures=replace(config.gestures, grace_s=grace))
+        chart.config = config
+        self.loop.controller.config = config
+        chart.deadline = Deadline(ChartState.GRAB_LAPSED, "grace_elapsed", chart.now_s + grace)
+
+    def finish_child(self, ok: bool) -> NoReturn:
+        """A child's end: its results to the parent (if its lapse diverged and its episode
+        ran to its end, ``ok``), then exit at once (nothing of the parent's is flushed)."""
+        try:
+            payload = None
+            watch = self._parent_watch
+            if ok and not self.useless and watch is not None and watch.diverged_k is not None:
+                run = self.run
+                payload = ForkResult({c: run.serve(c) for c in run.replays}, dict(run.replays))
+            view = memoryview(pickle.dumps(payload))
+            while view:
+                view = view[os.write(self._write_fd, view) :]
+            os.close(self._write_fd)
+        finally:
+            os._exit(0)
+
+    def collect(self) -> None:
+        """The parent, after its episode: read and reap every child; :attr:`result` is the
+        one that ran on as the other grace's reference (None: none did)."""
+        children, self.children = self.children, []
+        for pid, fd in children:
+            chunks: list[bytes] = []
+            try:
+                while chunk := os.read(fd, 1 << 16):
+                    chunks.append(chunk)
+            finally:
+                os.close(fd)
+                os.waitpid(pid, 0)
+            if chunks:
+                try:
+                    payload = pickle.loads(b"".join(chunks))
+                except Exception:  # a child that died mid-write: the sequential way
+                    payload = None
+                if isinstance(payload, ForkResult):
+                    self.result = payload
+
+    def abandon(self) -> None:
+        """The parent's episode failed: stop and reap the children."""
+        children, self.children = self.children, []
+        for pid, fd in children:
+            os.close(fd)
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+
+
 _NO_TRUTH: dict[str, Any] = {}
 
 
@@ -506,7 +691,7 @@ def run_references(
     """:func:`run_person`'s results, and each candidate's gate replay from the reference that
     served it (``margin``: with its closeness to opening, for the falsifier); ``scenario``:
     this person instead of the job's person ``index``."""
-    from handover.episode import EpisodeOptions, run_episode
+    from handover.episode import EpisodeOptions
     from handover.world.sim_params import load_sim_params
 
     if scenario is None:
@@ -519,23 +704,38 @@ def run_references(
     results: dict[int, EpisodeResult] = {}
     replays: dict[int, GateReplay] = {}
     pending = list(range(len(job.candidates)))
-    for grace_s in first_of_each([t.grace_s for t in job.candidates]):
+    graces = first_of_each([t.grace_s for t in job.candidates])
+    forked: ForkResult | None = None  # the second grace's reference, forked from the first
+    for grace_s in graces:
         if not any(job.candidates[c].grace_s == grace_s for c in pending):
             continue
-        run = ReferenceRun(
-            grace_s,
-            {c: (gates[c], job.candidates[c].grace_s) for c in pending},
-            delay_s,
-            period_s,
-            n_cycles,
-            reference_window_s=window_s,
-            margin=margin,
-        )
-        config = reference_config(job.base_config, grace_s, window_s)
-        options = EpisodeOptions(controller=config, write=False, progress=False, observer=run)
-        run_episode(scenario, options)
+        if forked is not None:
+            run_or_fork: ReferenceRun | ForkResult = forked
+        else:
+            fork_grace = graces[1] if FORK_REFERENCES and len(graces) == 2 else None
+            run = ReferenceRun(
+                grace_s,
+                {c: (gates[c], job.candidates[c].grace_s) for c in pending},
+                delay_s,
+                period_s,
+                n_cycles,
+                reference_window_s=window_s,
+                margin=margin,
+                fork_grace_s=fork_grace if grace_s == graces[0] else None,
+            )
+            config = reference_config(job.base_config, grace_s, window_s)
+            options = EpisodeOptions(
+                controller=config, write=False, progress=False, observer=run, on_loop=run.bind
+            )
+            _run_reference(scenario, options, run)
+            if run.fork is not None:
+                forked = run.fork.result
+            run_or_fork = run
         for c in list(pending):
-            served = run.serve(c)
+            if isinstance(run_or_fork, ForkResult):
+                served = run_or_fork.served.get(c)
+            else:
+                served = run_or_fork.serve(c)
             if served is not None:
                 results[c] = EpisodeResult(
                     candidate=c,
@@ -545,8 +745,28 @@ def run_references(
                     **asdict(served),
                     source="reference" if job.candidates[c].grace_s == grace_s else "shared",
                 )
-                replays[c] = run.replays[c]
+                replays[c] = run_or_fork.replays[c]
                 pending.remove(c)
     for c in pending:
         results[c] = run_task(job, c, index, scenario)
     return [results[c] for c in sorted(results)], replays
+
+
+def _run_reference(scenario: Scenario, options: Any, run: ReferenceRun) -> None:
+    """Run one reference episode; a fork of it (:class:`ReferenceFork`) ends in here, its
+    results sent to the parent, and never returns to the caller."""
+    from handover.episode import run_episode
+
+    fork = run.fork
+    ok = False
+    try:
+        run_episode(scenario, options)
+        ok = True
+    finally:
+        if fork is not None:
+            if fork.is_child:
+                fork.finish_child(ok)
+            elif ok:
+                fork.collect()
+            else:
+                fork.abandon()

@@ -16,6 +16,7 @@ from behaviors.release_gate import (
     carried_limit_n,
     gate_condition,
     gate_step,
+    gate_step_releases,
     load_share,
     pull_force_n,
     pushed,
@@ -54,7 +55,7 @@ def test_gate_step_is_the_dwell_and_the_verdict_in_one() -> None:
     pure gate given the dwell the condition built, and the dwell restarts when it fails."""
     rng = np.random.default_rng(4)
     fast = replace(T, fast_lift_n=0.5, fast_rise_n=0.3, fast_window_s=0.05)
-    stepped, reference = DwellTracker(), DwellTracker()
+    stepped, reference, bare = DwellTracker(), DwellTracker(), DwellTracker()
     releases = 0
     for k in range(4000):
         t = k * 0.002
@@ -65,6 +66,8 @@ def test_gate_step_is_the_dwell_and_the_verdict_in_one() -> None:
         verdict = gate_step(stepped, t, grab, share, lift, pull, rise, fast)
         held_s = reference.update(t, gate_condition(grab, share, lift, pull, fast, rise))
         assert verdict == release_gate(GateInputs(grab, share, lift, pull, held_s, rise), fast)
+        # The tuner's replay: the release alone, from a dwell of its own.
+        assert gate_step_releases(bare, t, grab, share, lift, pull, rise, fast) is verdict.release
         releases += verdict.release
     assert 0 < releases < 4000  # both verdicts were exercised
 

@@ -102,6 +102,29 @@ def test_shared_references_match_full_episodes(job: SweepJob) -> None:
     assert {"shared", "reference"} <= long_grace
 
 
+def test_a_forked_reference_serves_what_the_second_reference_serves(
+    job: SweepJob, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The long grace's reference forked from the short grace's at a lapse (os.fork) gives
+    the same results, found the same way, as that reference run from the start."""
+    from handover.tune import shared
+
+    served_by_fork: list[bool] = []
+    collect = shared.ReferenceFork.collect
+
+    def spy(fork: shared.ReferenceFork) -> None:
+        collect(fork)
+        served_by_fork.append(fork.result is not None)
+
+    monkeypatch.setattr(shared.ReferenceFork, "collect", spy)
+    forked = [r for i in range(PEOPLE) for r in run_unit(job, (None, i))]
+    assert any(served_by_fork)  # some person's long-grace reference was a fork
+    monkeypatch.setattr(shared, "FORK_REFERENCES", False)
+    sequential = [r for i in range(PEOPLE) for r in run_unit(job, (None, i))]
+    assert forked == sequential
+    assert [r.source for r in forked] == [r.source for r in sequential]
+
+
 #: Lifters of light-to-medium objects whose rise the fast take reads, with the fast take's
 #: rise and window swept: the reference records the rise over 30 ms and rebuilds 50 ms's.
 FAST_TAKE_POPULATION = """

@@ -28,8 +28,8 @@ A candidate's first release cycle ``r`` decides the rest:
 A candidate with another grace value follows the reference until a grab lapse that its own
 grace would end differently (:class:`GraceWatch` finds that cycle). If it releases before
 that cycle it is served here; otherwise it needs the reference of its own grace value: with
-two grace values forked from this one at a lapse's first cycle (:class:`ReferenceFork`),
-else run from the start. Any case not covered (the reference's chart leaving those states
+two grace values forked from this one inside the lapse (:class:`ReferenceFork`), else run
+from the start. Any case not covered (the reference's chart leaving those states
 while the gripper opens, a reference stopped before a candidate's opening, an opening after
 the episode's time limit) runs the candidate's full episode instead.
 The one premise: after the fingers opened, nothing changes the verdict (the object has left;
@@ -517,6 +517,9 @@ class ReferenceRun:
 #: that grace's reference from the start (:class:`ReferenceFork`). The Ray backend turns it
 #: off in its workers (a process with Ray's threads is not forked).
 FORK_REFERENCES = hasattr(os, "fork")
+#: How many cycles before the earlier grace deadline of a lapse the parent forks (the two
+#: episodes are the same until that deadline's cycle; a lapse that ends sooner needs no fork).
+FORK_LEAD_CYCLES = 3
 
 
 @dataclass(frozen=True)
@@ -533,11 +536,12 @@ class ReferenceFork:
 
     The two references are the same episode until a grab lapse that the two grace values end
     differently (:class:`GraceWatch`), and the grace acts only through the deadline the chart
-    arms on entering ``grab_lapsed`` (``now + grace_s``). So on the cycle a lapse begins the
-    parent forks: the child re-arms that deadline and sets its configuration's grace to
-    ``other_grace_s``, which makes it, from that cycle on, the episode the other grace's
-    reference would be, and replays the candidates on as that reference. If the lapse ends
-    the same way for both, the child stops at once; otherwise it runs to its own end and
+    arms on entering ``grab_lapsed`` (``now + grace_s``). So a few cycles before a lapse
+    reaches the earlier of the two deadlines the parent forks: the child re-arms the lapse's
+    deadline and sets its configuration's grace to ``other_grace_s``, which makes it, from
+    that cycle on, the episode the other grace's reference would be, and replays the
+    candidates on as that reference. If the lapse still ends the same way for both (a new
+    grab), the child stops at once; otherwise it runs to its own end and
     hands its results to the parent through a pipe (:meth:`finish_child`). The parent waits
     for its children only after its own episode (:meth:`collect`): it keeps the result of the
     one that ran on, and its own episode is the same with or without the forks.
@@ -553,35 +557,52 @@ class ReferenceFork:
         self.result: ForkResult | None = None  # the parent's, from the child that ran on
         self._write_fd = -1
         self._parent_watch: GraceWatch | None = None  # a child's watch on the parent's grace
+        self._lapse: tuple[int, float, float] | None = None  # (entry cycle, its t, chart now)
 
     def after_cycle(self, k: int, t_s: float, sent: tuple[str, ...], state: ChartState) -> bool:
-        """After cycle ``k``'s replays: fork on a lapse's first cycle (parent); True when the
-        episode can stop (a child whose lapse ended as the parent's)."""
+        """After cycle ``k``'s replays: in the parent, note a lapse's first cycle and fork a
+        few cycles before the earlier of the two deadlines (a lapse that ends sooner needs no
+        fork); True when the episode can stop (a child whose lapse ended as the parent's)."""
         if self.is_child:
             watch = self._parent_watch
             if watch is not None and watch.diverged_k is None and not watch.in_lapse:
                 self.useless = True
                 return True
             return False
-        if "grab_ended" not in sent or state is not ChartState.GRAB_LAPSED or self.loop is None:
-            return False
         watch = self.run.watches.get(self.other_grace_s)
-        if watch is None or watch.diverged_k is not None or watch.entered_k != k:
+        if self.loop is None or watch is None or watch.diverged_k is not None:
+            return False
+        if not watch.in_lapse:
+            self._lapse = None
             return False
         chart = self.loop.controller.chart
-        deadline = chart.deadline
-        if (
-            not watch.in_lapse
-            or deadline is None
-            or deadline.state is not ChartState.GRAB_LAPSED
-            or deadline.event != "grace_elapsed"
-            or deadline.t_s != chart.now_s + self.run.grace_s
-        ):
-            return False  # not the lapse the watch saw begin: no fork (the sequential way)
-        self._fork(k, t_s, chart)
+        if watch.entered_k == k:  # the lapse's first cycle: the chart armed its deadline now
+            deadline = chart.deadline
+            armed = (
+                "grab_ended" in sent
+                and state is ChartState.GRAB_LAPSED
+                and deadline is not None
+                and deadline.state is ChartState.GRAB_LAPSED
+                and deadline.event == "grace_elapsed"
+                and deadline.t_s == chart.now_s + self.run.grace_s
+            )
+            # Else not the lapse the watch saw begin: no fork (the sequential way).
+            self._lapse = (k, t_s, chart.now_s) if armed else None
+        lapse = self._lapse
+        if lapse is None or lapse[0] != watch.entered_k:
+            return False
+        entry_k, entry_t, entry_now = lapse
+        first_deadline_s = entry_now + min(self.run.grace_s, self.other_grace_s)
+        if t_s + FORK_LEAD_CYCLES * self.run.period_s >= first_deadline_s:
+            self._lapse = None  # one fork per lapse
+            deadline = chart.deadline
+            if deadline is not None and deadline.t_s == entry_now + self.run.grace_s:
+                self._fork(entry_k, entry_t, entry_now, chart)
         return False
 
-    def _fork(self, k: int, t_s: float, chart: Any) -> None:
+    def _fork(self, entry_k: int, entry_t_s: float, entry_now_s: float, chart: Any) -> None:
+        """Fork inside the lapse entered on cycle ``entry_k`` (record time ``entry_t_s``, the
+        chart's clock ``entry_now_s`` then): the child becomes the other grace's reference."""
         try:
             read_fd, write_fd = os.pipe()
         except OSError:
@@ -606,7 +627,7 @@ class ReferenceFork:
         parent_grace = run.grace_s
         run.grace_s = grace
         parent_watch = GraceWatch(parent_grace, grace)
-        parent_watch.enter(k, t_s)
+        parent_watch.enter(entry_k, entry_t_s)
         run.watches = {grace: GraceWatch(grace, grace), parent_grace: parent_watch}
         run._watching = [parent_watch]
         self._parent_watch = parent_watch
@@ -614,7 +635,7 @@ class ReferenceFork:
         config = replace(config, gestures=replace(config.gestures, grace_s=grace))
         chart.config = config
         self.loop.controller.config = config
-        chart.deadline = Deadline(ChartState.GRAB_LAPSED, "grace_elapsed", chart.now_s + grace)
+        chart.deadline = Deadline(ChartState.GRAB_LAPSED, "grace_elapsed", entry_now_s + grace)
 
     def finish_child(self, ok: bool) -> NoReturn:
         """A child's end: its results to the parent (if its lapse diverged and its episode

@@ -9,14 +9,16 @@ machine changes least), then the default way
 through the sweep's two-worker pool (wall time, on whatever else the machine runs). Projects
 the wall time of 2,000 and 10,000 takers on two cores at this run's CPU per taker (a loaded
 machine inflates it: on a quiet one a taker from home costs about 0.67 s), and prints the
-load average beside it. Usage: ``python benchmarks/bench_tune.py [N]``.
+load average beside it. Usage: ``python benchmarks/bench_tune.py [N] [--runs R]
+[--presentation-only]`` (``--runs``: the presentation episodes measured R times, their
+median projected; ``--presentation-only``: neither from home nor the pool).
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import statistics
-import sys
 import time
 
 import torch
@@ -47,7 +49,16 @@ def cpu_per_taker(job: SweepJob) -> list[float]:
 
 
 def main() -> None:
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 20
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("takers", nargs="?", type=int, default=20)
+    parser.add_argument(
+        "--runs", type=int, default=1, help="measure the presentation episodes this many times"
+    )
+    parser.add_argument(
+        "--presentation-only", action="store_true", help="skip from home and the worker pool"
+    )
+    args = parser.parse_args()
+    n = args.takers
     torch.set_num_threads(1)
     population = load_population()
     base = load_controller_config(None)
@@ -55,29 +66,41 @@ def main() -> None:
     print(f"{n} takers of seed {SEED}, {len(candidates)} candidates; load {os.getloadavg()}")
     run_person(SweepJob(population, base, candidates, 1, SEED), 0)  # warm the caches
     per = {}
-    for name, from_home in (("from home", True), ("from the presentation", False)):
+    starts = [("from the presentation", False)] * args.runs
+    if not args.presentation_only:
+        starts = [("from home", True), *starts]
+    runs: list[float] = []
+    for name, from_home in starts:
         job = SweepJob(population, base, candidates, n, SEED, from_home=from_home)
         cpu = cpu_per_taker(job)
         per[name] = statistics.fmean(cpu)
+        if not from_home:
+            runs.append(per[name])
         print(
             f"{name}: CPU per taker mean {per[name]:.3f} s (median "
-            f"{statistics.median(cpu):.3f}, max {max(cpu):.3f})"
+            f"{statistics.median(cpu):.3f}, max {max(cpu):.3f}); load {os.getloadavg()[0]:.1f}",
+            flush=True,
         )
-    ratio = per["from home"] / per["from the presentation"]
-    print(f"presentation episodes: {ratio:.2f}x less CPU per taker")
-    job = SweepJob(population, base, candidates, n, SEED)
-    start = time.perf_counter()
-    run_local(job, WORKERS)
-    wall = time.perf_counter() - start
-    print(
-        f"worker pool: {WORKERS} workers, {n} takers in {wall:.1f} s wall "
-        f"({wall / n:.3f} s per taker; load {os.getloadavg()})"
-    )
+    per["from the presentation"] = statistics.median(runs)
+    if len(runs) > 1:
+        print(f"from the presentation, median of {len(runs)} runs: {statistics.median(runs):.3f} s")
+    if "from home" in per:
+        ratio = per["from home"] / per["from the presentation"]
+        print(f"presentation episodes: {ratio:.2f}x less CPU per taker")
+    if not args.presentation_only:
+        job = SweepJob(population, base, candidates, n, SEED)
+        start = time.perf_counter()
+        run_local(job, WORKERS)
+        wall = time.perf_counter() - start
+        print(
+            f"worker pool: {WORKERS} workers, {n} takers in {wall:.1f} s wall "
+            f"({wall / n:.3f} s per taker; load {os.getloadavg()})"
+        )
     for people in (2000, 10000):
-        for name, cpu in per.items():
+        for name, per_taker in per.items():
             print(
                 f"projected, {people:,} takers on {WORKERS} cores at this CPU per taker, {name}: "
-                f"{people * cpu / WORKERS / 60:.1f} min"
+                f"{people * per_taker / WORKERS / 60:.1f} min"
             )
 
 

@@ -577,17 +577,20 @@ class ReferenceFork:
             return False
         chart = self.loop.controller.chart
         if watch.entered_k == k:  # the lapse's first cycle: the chart armed its deadline now
-            deadline = chart.deadline
+            deadline = getattr(chart, "deadline", None)
+            now_s = getattr(chart, "now_s", None)
             armed = (
                 "grab_ended" in sent
                 and state is ChartState.GRAB_LAPSED
-                and deadline is not None
+                and isinstance(deadline, Deadline)
+                and isinstance(now_s, float)
                 and deadline.state is ChartState.GRAB_LAPSED
                 and deadline.event == "grace_elapsed"
-                and deadline.t_s == chart.now_s + self.run.grace_s
+                and deadline.t_s == now_s + self.run.grace_s
             )
-            # Else not the lapse the watch saw begin: no fork (the sequential way).
-            self._lapse = (k, t_s, chart.now_s) if armed else None
+            # Else not the lapse the watch saw begin (or a chart that arms it otherwise): no
+            # fork, the sequential way.
+            self._lapse = (k, t_s, now_s) if armed and now_s is not None else None
         lapse = self._lapse
         if lapse is None or lapse[0] != watch.entered_k:
             return False

@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, TextIO
@@ -80,6 +81,10 @@ class EpisodeOptions:
 
     #: Times the loop's stages (``handover bench``); None: the loop measures its total only.
     probe: CycleProbe | None = field(default=None, repr=False, compare=False)
+    #: Handed the episode's loop once it is built, before the first cycle: the tuner's
+    #: reference episodes fork the episode in the observer (handover.tune.shared) and reach
+    #: the controller of the fork through it. Nothing else changes.
+    on_loop: Callable[[HandoverLoop], None] | None = field(default=None, repr=False, compare=False)
 
     #: Draw timeline.png (with ``write``); the fault soak writes only the log and summary.
     plot: bool = True
@@ -96,10 +101,15 @@ class FaultInjector(Protocol):
     ) -> tuple[World, LoopClock]: ...
 
 
-def home_configuration(model: UR5eModel, rotation_base: np.ndarray) -> np.ndarray:
-    """The joint configuration [rad] that puts the flange at :data:`HOME_POSITION_M` with the
-    orientation ``rotation_base`` (3x3, base frame), elbow up."""
-    return solve_ik(model, pin.SE3(rotation_base, np.array(HOME_POSITION_M)), HOME_SEED_RAD)
+def home_configuration(
+    model: UR5eModel,
+    rotation_base: np.ndarray,
+    home_position_m: tuple[float, float, float] = HOME_POSITION_M,
+) -> np.ndarray:
+    """The joint configuration [rad] that puts the flange at ``home_position_m`` (base frame,
+    default :data:`HOME_POSITION_M`) with the orientation ``rotation_base`` (3x3, base frame),
+    elbow up."""
+    return solve_ik(model, pin.SE3(rotation_base, np.array(home_position_m)), HOME_SEED_RAD)
 
 
 def load_controller_config(path: Path | None) -> ControllerConfig:
@@ -120,11 +130,20 @@ def run_episode(scenario: Scenario, options: EpisodeOptions | None = None) -> di
     config = options.controller or load_controller_config(options.config_path)
     model = UR5eModel(tool=ROBOTIQ_2F85)
     rotation = rotation_from_rpy(scenario.handover.orientation_rpy)
-    sim_world = build_sim_world(scenario, model, home_configuration(model, rotation))
+    home = pick_position(scenario)
+    sim_world = build_sim_world(scenario, model, home_configuration(model, rotation, home))
     sim = sim_world.sim
     loop = build_loop(
-        sim, model, config, scenario.handover.position_m, rotation, probe=options.probe
+        sim,
+        model,
+        config,
+        scenario.handover.position_m,
+        rotation,
+        home_position_m=home,
+        probe=options.probe,
     )
+    if options.on_loop is not None:
+        options.on_loop(loop)
     out_dir = make_out_dir(options.out_dir, scenario.name) if options.write else None
     progress = Progress(options.stream if options.progress else None, scenario.name)
     world: World = sim_world
@@ -216,13 +235,20 @@ def interrupted_line(summary: dict[str, Any], out_dir: Path | None) -> str:
     return f"stopped by {summary.get('interrupted_by')} {when}: chart {state}; {where}"
 
 
+def pick_position(scenario: Scenario) -> tuple[float, float, float]:
+    """Where the episode's robot picks the object up and retreats to (flange, base frame [m]):
+    the scenario's ``handover.pick_position_m``, else :data:`HOME_POSITION_M`."""
+    pick = scenario.handover.pick_position_m
+    return HOME_POSITION_M if pick is None else pick
+
+
 def episode_metadata(scenario: Scenario, config: ControllerConfig) -> dict[str, Any]:
     """What a replay needs to rebuild the controller of this episode."""
     return {
         "scenario": scenario.name,
         "handover_position_m": list(scenario.handover.position_m),
         "orientation_rpy": list(scenario.handover.orientation_rpy),
-        "home_position_m": list(HOME_POSITION_M),
+        "home_position_m": list(pick_position(scenario)),
         "time_limit_s": scenario.time_limit_s,
         "expect": scenario.expect,
         "controller": dataclasses.asdict(config),

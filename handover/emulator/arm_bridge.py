@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from handover.episode import home_configuration
+from handover.episode import home_configuration, pick_position
 from handover.loop import rotation_from_rpy
 from handover.world.scenario import Phase, Scenario
 from handover.world.sim_world import build_sim_world
@@ -45,7 +45,7 @@ class EmulatedWorld:
         self._sink = sink or (lambda name, fields: None)
         self.model = UR5eModel(tool=ROBOTIQ_2F85)
         rotation = rotation_from_rpy(scenario.handover.orientation_rpy)
-        self.q_home_rad = home_configuration(self.model, rotation)
+        self.q_home_rad = home_configuration(self.model, rotation, pick_position(scenario))
         self.world = build_sim_world(scenario, self.model, self.q_home_rad)
         self.sim = self.world.sim
         self.period_s = self.sim.period_s

@@ -102,6 +102,86 @@ def test_shared_references_match_full_episodes(job: SweepJob) -> None:
     assert {"shared", "reference"} <= long_grace
 
 
+def test_a_forked_reference_serves_what_the_second_reference_serves(
+    job: SweepJob, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The long grace's reference forked from the short grace's at a lapse (os.fork) gives
+    the same results, found the same way, as that reference run from the start."""
+    from handover.tune import shared
+
+    served_by_fork: list[bool] = []
+    collect = shared.ReferenceFork.collect
+
+    def spy(fork: shared.ReferenceFork) -> None:
+        collect(fork)
+        served_by_fork.append(fork.result is not None)
+
+    monkeypatch.setattr(shared.ReferenceFork, "collect", spy)
+    forked = [r for i in range(PEOPLE) for r in run_unit(job, (None, i))]
+    assert any(served_by_fork)  # some person's long-grace reference was a fork
+    monkeypatch.setattr(shared, "FORK_REFERENCES", False)
+    sequential = [r for i in range(PEOPLE) for r in run_unit(job, (None, i))]
+    assert forked == sequential
+    assert [r.source for r in forked] == [r.source for r in sequential]
+
+
+#: Lifters of light-to-medium objects whose rise the fast take reads, with the fast take's
+#: rise and window swept: the reference records the rise over 30 ms and rebuilds 50 ms's.
+FAST_TAKE_POPULATION = """
+name = "lifters"
+[episode]
+release_window_s = 1.5
+[timing]
+reach_s = { low = 0.4, high = 0.6 }
+[payload]
+mass_kg = { low = 0.2, high = 0.6 }
+[first]
+p_tap = 0.0
+p_touch = 0.0
+p_slip = 0.0
+[grab]
+p_regrab = 0.0
+[take]
+delay_s = { low = 0.2, high = 0.4 }
+p_pull = 0.0
+p_pull_and_load = 0.0
+rise_s = { low = 0.3, high = 0.6 }
+[leave]
+p_no_show = 0.0
+[bump]
+p_bump = 0.0
+"""
+FAST_TAKE_GRID = """
+min_lift_n = [3.0]
+fast_rise_n = [0.3, 0.62]
+fast_window_s = [0.03, 0.05]
+"""
+
+
+def test_shared_references_match_full_episodes_with_the_fast_take_swept(
+    tmp_path: pytest.TempPathFactory,
+) -> None:
+    from pathlib import Path
+
+    root = Path(str(tmp_path))
+    (root / "lifters.toml").write_text(FAST_TAKE_POPULATION)
+    (root / "grid.toml").write_text(FAST_TAKE_GRID)
+    base = load_controller_config(None)
+    candidates = tuple(load_grid(root / "grid.toml", base).candidates(base))
+    assert {(t.fast_rise_n, t.fast_window_s) for t in candidates} == {
+        (0.3, 0.03), (0.3, 0.05), (0.62, 0.03), (0.62, 0.05)
+    }  # fmt: skip
+    job = SweepJob(load_population(root / "lifters.toml"), base, candidates, 3, 4)
+    fast = [r for i in range(3) for r in run_unit(job, (None, i))]
+    full = [run_task(job, r.candidate, r.index) for r in fast]
+    assert fast == full
+    assert all(r.source != "episode" for r in fast)  # every one served by the reference
+    # The window and the rise change when the gate opens: for some taker the sweep tells the
+    # candidates apart.
+    spread = [len({r.release_latency_s for r in fast if r.index == i}) for i in range(3)]
+    assert max(spread) > 1
+
+
 def test_exact_mode_runs_one_episode_per_pair(job: SweepJob) -> None:
     exact = SweepJob(job.population, job.base_config, job.candidates, 2, SEED, exact=True)
     assert exact.units() == exact.tasks()

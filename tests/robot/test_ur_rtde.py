@@ -165,7 +165,9 @@ def test_a_controller_stop_is_robot_stopped_and_a_cut_link_a_backend_error(
     with UrRtdeBackend(UrRtdeConfig(robot_ip=cut.config.host, gripper="none")) as arm:
         arm.read()
         cut.call("network_loss")
-        with pytest.raises(BackendError, match="lost the RTDE connection|no new RTDE data"):
+        # Whichever side notices first: the receive stream, or the control link under servoJ.
+        lost = "lost the RTDE connection|no new RTDE data|servoJ to the UR5e at .* failed"
+        with pytest.raises(BackendError, match=lost):
             _until(lambda: False, arm, cycles=500)
 
 

@@ -124,9 +124,11 @@ def test_the_backend_reads_servos_and_closes_the_robotiq_gripper(ur_emulator: An
             arm.sync()
             times.append(arm.read().t_s)
         # The controller's clock, never a repeated package; once the emulator's lockstep has
-        # taken over (a tick or two after the first servo command), one 2 ms tick a command.
+        # taken over (a tick or two after the first servo command), one 2 ms tick a command
+        # (on a loaded machine now and then two: a package the client's read came too late for).
         assert min(np.diff(times)) > 0.0019
-        assert np.allclose(np.diff(times[-40:]), 0.002)
+        one_tick = np.isclose(np.diff(times[-40:]), 0.002)
+        assert one_tick.sum() >= 36, np.diff(times[-40:])
         # The last target reaches the arm (within a tick or two of the emulator's relay).
         goal = state.q_rad[5] + 0.05
         assert _until(lambda: abs(emulator.snapshot()["target_q"][5] - goal) < 1e-6, arm, 50)

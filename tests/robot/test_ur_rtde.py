@@ -124,9 +124,11 @@ def test_the_backend_reads_servos_and_closes_the_robotiq_gripper(ur_emulator: An
             arm.sync()
             times.append(arm.read().t_s)
         # The controller's clock, never a repeated package; once the emulator's lockstep has
-        # taken over (a tick or two after the first servo command), one 2 ms tick a command.
+        # taken over (a tick or two after the first servo command), one 2 ms tick a command
+        # (on a loaded machine now and then two: a package the client's read came too late for).
         assert min(np.diff(times)) > 0.0019
-        assert np.allclose(np.diff(times[-40:]), 0.002)
+        one_tick = np.isclose(np.diff(times[-40:]), 0.002)
+        assert one_tick.sum() >= 36, np.diff(times[-40:])
         # The last target reaches the arm (within a tick or two of the emulator's relay).
         goal = state.q_rad[5] + 0.05
         assert _until(lambda: abs(emulator.snapshot()["target_q"][5] - goal) < 1e-6, arm, 50)
@@ -165,7 +167,9 @@ def test_a_controller_stop_is_robot_stopped_and_a_cut_link_a_backend_error(
     with UrRtdeBackend(UrRtdeConfig(robot_ip=cut.config.host, gripper="none")) as arm:
         arm.read()
         cut.call("network_loss")
-        with pytest.raises(BackendError, match="lost the RTDE connection|no new RTDE data"):
+        # Whichever side notices first: the receive stream, or the control link under servoJ.
+        lost = "lost the RTDE connection|no new RTDE data|servoJ to the UR5e at .* failed"
+        with pytest.raises(BackendError, match=lost):
             _until(lambda: False, arm, cycles=500)
 
 

@@ -30,6 +30,15 @@ import numpy as np
 
 from robot.errors import BackendError, MissingExtraError
 from robot.model import InertialParams
+from robot.ur_modes import (
+    ROBOT_MODES,
+    ROBOT_RUNNING,
+    RUNTIME_PLAYING,
+    RUNTIME_STATES,
+    SAFETY_MODES,
+    SAFETY_NORMAL,
+    SAFETY_REDUCED,
+)
 
 #: Where the emulator's scenarios appear as programs.
 EMULATOR_PROGRAM_DIR = "/programs/handover-emulator/"
@@ -49,45 +58,6 @@ PREFLIGHT_FIELDS = [
     "payload",
     "payload_cog",
 ]
-ROBOT_MODES = {
-    -1: "NO_CONTROLLER",
-    0: "DISCONNECTED",
-    1: "CONFIRM_SAFETY",
-    2: "BOOTING",
-    3: "POWER_OFF",
-    4: "POWER_ON",
-    5: "IDLE",
-    6: "BACKDRIVE",
-    7: "RUNNING",
-    8: "UPDATING_FIRMWARE",
-}
-SAFETY_MODES = {
-    1: "NORMAL",
-    2: "REDUCED",
-    3: "PROTECTIVE_STOP",
-    4: "RECOVERY",
-    5: "SAFEGUARD_STOP",
-    6: "SYSTEM_EMERGENCY_STOP",
-    7: "ROBOT_EMERGENCY_STOP",
-    8: "VIOLATION",
-    9: "FAULT",
-    10: "VALIDATE_JOINT_ID",
-    11: "UNDEFINED_SAFETY_MODE",
-    12: "AUTOMATIC_MODE_SAFEGUARD_STOP",
-    13: "SYSTEM_THREE_POSITION_ENABLING_STOP",
-}
-RUNTIME_STATES = {
-    0: "STOPPING",
-    1: "STOPPED",
-    2: "PLAYING",
-    3: "PAUSING",
-    4: "PAUSED",
-    5: "RESUMING",
-}
-ROBOT_RUNNING = 7
-SAFETY_NORMAL = 1
-SAFETY_REDUCED = 2
-RUNTIME_PLAYING = 2
 
 #: Limits the preflight checks against.
 PAYLOAD_MASS_TOLERANCE_KG = 0.1

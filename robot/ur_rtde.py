@@ -64,6 +64,17 @@ from robot.ur_gripper import (
     ToolOutputGripper,
     ToolOutputParams,
 )
+from robot.ur_modes import (
+    ROBOT_MODES,
+    ROBOT_RUNNING,
+    RUNTIME_PLAYING,
+    RUNTIME_STATES,
+    SAFETY_EMERGENCY,
+    SAFETY_MODES,
+    SAFETY_NORMAL,
+    SAFETY_PROTECTIVE_STOP,
+    SAFETY_REDUCED,
+)
 
 _LOG = logging.getLogger(__name__)
 
@@ -89,36 +100,6 @@ FIELDS = [
 ]
 #: Where the tool digital outputs sit in ``actual_digital_output_bits``.
 _TOOL_OUTPUT_BIT = 16
-ROBOT_MODE_RUNNING = 7
-SAFETY_NORMAL, SAFETY_REDUCED, SAFETY_PROTECTIVE_STOP = 1, 2, 3
-RUNTIME_PLAYING = 2
-#: Safety modes that are an emergency stop (system or robot).
-_EMERGENCY = {6: "SYSTEM_EMERGENCY_STOP", 7: "ROBOT_EMERGENCY_STOP"}
-_SAFETY_NAMES = {
-    1: "NORMAL",
-    2: "REDUCED",
-    3: "PROTECTIVE_STOP",
-    4: "RECOVERY",
-    5: "SAFEGUARD_STOP",
-    6: "SYSTEM_EMERGENCY_STOP",
-    7: "ROBOT_EMERGENCY_STOP",
-    8: "VIOLATION",
-    9: "FAULT",
-    12: "AUTOMATIC_MODE_SAFEGUARD_STOP",
-    13: "SYSTEM_THREE_POSITION_ENABLING_STOP",
-}
-_ROBOT_MODE_NAMES = {
-    -1: "NO_CONTROLLER",
-    0: "DISCONNECTED",
-    1: "CONFIRM_SAFETY",
-    2: "BOOTING",
-    3: "POWER_OFF",
-    4: "POWER_ON",
-    5: "IDLE",
-    6: "BACKDRIVE",
-    7: "RUNNING",
-}
-_RUNTIME_NAMES = {0: "STOPPING", 1: "STOPPED", 2: "PLAYING", 3: "PAUSING", 4: "PAUSED"}
 #: How long the receive interface may take to see the control script running [s].
 _PROGRAM_START_TIMEOUT_S = 2.0
 #: How often a read waiting for a fresh package looks for it [s].
@@ -230,16 +211,16 @@ def stop_of(robot_mode: int, safety_mode: int, runtime_state: int) -> RobotStopp
     """Why the controller is not running the arm, from its three modes, or None."""
     if safety_mode == SAFETY_PROTECTIVE_STOP:
         return RobotStopped("protective_stop", "protective stop (safety mode PROTECTIVE_STOP)")
-    if safety_mode in _EMERGENCY:
-        return RobotStopped("emergency_stop", f"emergency stop ({_EMERGENCY[safety_mode]})")
+    if safety_mode in SAFETY_EMERGENCY:
+        return RobotStopped("emergency_stop", f"emergency stop ({SAFETY_MODES[safety_mode]})")
     if safety_mode not in (SAFETY_NORMAL, SAFETY_REDUCED):
-        name = _SAFETY_NAMES.get(safety_mode, str(safety_mode))
+        name = SAFETY_MODES.get(safety_mode, str(safety_mode))
         return RobotStopped("safety", f"safety mode {name}")
-    if robot_mode != ROBOT_MODE_RUNNING:
-        name = _ROBOT_MODE_NAMES.get(robot_mode, str(robot_mode))
+    if robot_mode != ROBOT_RUNNING:
+        name = ROBOT_MODES.get(robot_mode, str(robot_mode))
         return RobotStopped("not_running", f"robot mode {name} (not RUNNING)")
     if runtime_state != RUNTIME_PLAYING:
-        name = _RUNTIME_NAMES.get(runtime_state, str(runtime_state))
+        name = RUNTIME_STATES.get(runtime_state, str(runtime_state))
         return RobotStopped("program_stopped", f"the control script stopped (runtime state {name})")
     return None
 

@@ -44,36 +44,26 @@ from handover.emulator.servo import JointMotion
 from handover.emulator.truth_log import TruthLog
 from handover.world.scenario import Scenario
 from robot.model import GRAVITY_M_S2, ROBOTIQ_2F85
+from robot.ur_modes import (
+    ROBOT_IDLE,
+    ROBOT_MODES,
+    ROBOT_POWER_OFF,
+    ROBOT_POWER_ON,
+    ROBOT_RUNNING,
+    RUNTIME_PAUSED,
+    RUNTIME_PLAYING,
+    RUNTIME_STOPPED,
+    SAFETY_MODES,
+    SAFETY_NORMAL,
+    SAFETY_PROTECTIVE_STOP,
+    SAFETY_REDUCED,
+)
 
-# Robot modes (RTDE ``robot_mode``, dashboard ``robotmode``).
-POWER_OFF, POWER_ON, IDLE, RUNNING = 3, 4, 5, 7
-ROBOT_MODE_NAMES = {
-    -1: "NO_CONTROLLER",
-    0: "DISCONNECTED",
-    1: "CONFIRM_SAFETY",
-    2: "BOOTING",
-    3: "POWER_OFF",
-    4: "POWER_ON",
-    5: "IDLE",
-    6: "BACKDRIVE",
-    7: "RUNNING",
-}
-# Safety modes (RTDE ``safety_mode``).
-NORMAL, REDUCED, PROTECTIVE_STOP = 1, 2, 3
-SAFETY_MODE_NAMES = {
-    1: "NORMAL",
-    2: "REDUCED",
-    3: "PROTECTIVE_STOP",
-    4: "RECOVERY",
-    5: "SAFEGUARD_STOP",
-    6: "SYSTEM_EMERGENCY_STOP",
-    7: "ROBOT_EMERGENCY_STOP",
-    8: "VIOLATION",
-    9: "FAULT",
-}
-# Runtime states (RTDE ``runtime_state``).
-STOPPING, STOPPED, PLAYING, PAUSING, PAUSED = 0, 1, 2, 3, 4
-RUNTIME_STATE_NAMES = {0: "STOPPING", 1: "STOPPED", 2: "PLAYING", 3: "PAUSING", 4: "PAUSED"}
+# The controller's modes under the emulator's short names (robot.ur_modes has the tables).
+POWER_OFF, POWER_ON, IDLE, RUNNING = ROBOT_POWER_OFF, ROBOT_POWER_ON, ROBOT_IDLE, ROBOT_RUNNING
+NORMAL, REDUCED, PROTECTIVE_STOP = SAFETY_NORMAL, SAFETY_REDUCED, SAFETY_PROTECTIVE_STOP
+STOPPED, PLAYING, PAUSED = RUNTIME_STOPPED, RUNTIME_PLAYING, RUNTIME_PAUSED
+ROBOT_MODE_NAMES, SAFETY_MODE_NAMES = ROBOT_MODES, SAFETY_MODES
 #: Joint modes (``joint_mode``): running, power off, idle (brakes on).
 _JOINT_RUNNING, _JOINT_POWER_OFF, _JOINT_IDLE = 253, 239, 255
 #: A protective stop can be unlocked this long after it happened [s].

@@ -9,6 +9,7 @@ Each of the controller's interfaces (dashboard, RTDE, script ports, Robotiq URCa
 
 from __future__ import annotations
 
+import abc
 import logging
 import socket
 import threading
@@ -17,7 +18,7 @@ from collections.abc import Callable
 _LOG = logging.getLogger(__name__)
 
 
-class Session:
+class Session(abc.ABC):
     """One client connection; subclasses implement :meth:`serve` (runs in its own thread)."""
 
     def __init__(self, sock: socket.socket, peer: str, service: TcpService) -> None:
@@ -29,8 +30,9 @@ class Session:
         self._pending = b""  # the unsent tail of a non-blocking write
         self.dropped_writes = 0
 
+    @abc.abstractmethod
     def serve(self) -> None:
-        raise NotImplementedError
+        """Answer the client until it or :meth:`close` ends the connection."""
 
     def recv(self, size: int = 65536) -> bytes:
         """The next bytes from the client; b"" once it or :meth:`close` ended the connection."""

@@ -209,7 +209,9 @@ def test_tune_stops_its_workers_and_writes_no_report_on_a_signal(
     stdout, rest = proc.communicate(timeout=120)
     assert proc.returncode == code
     assert _group_gone(proc.pid), "a worker of the sweep was left running"
-    assert rest.strip().splitlines() == [f"handover tune: stopped by {signum.name}"]
+    *progress, last = rest.strip().splitlines()
+    assert last == f"handover tune: stopped by {signum.name}"
+    assert all(line.startswith("tune: ") for line in progress), progress  # its progress only
     assert stdout == ""
     assert not (out / "report.md").exists() and not (out / "controller.toml").exists()
 
